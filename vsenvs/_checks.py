@@ -1,0 +1,68 @@
+"""Argument checks shared by the whole package: every public function validates its input through these.
+
+Each check raises ``ValueError`` whose message names the argument, what was expected and what was given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+__all__ = ["as_array", "check_choice", "check_positive", "check_nonnegative"]
+
+
+def as_array(name: str, value: object, shape: Sequence[int | None] | None = None) -> np.ndarray:
+    """Return ``value`` as a finite float64 array, checking its shape.
+
+    Args:
+        name: argument name used in the error message.
+        value: array-like input.
+        shape: expected shape; ``None`` entries match any length, a trailing ``...`` is not supported.
+            ``None`` for the whole shape accepts any shape.
+
+    Raises:
+        ValueError: when ``value`` is not numeric, has the wrong shape, or holds NaN or infinite entries.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, arr.shape))
+        if not ok:
+            expected = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "")
+            raise ValueError(f"{name} must have shape {expected}), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist() if arr.size <= 16 else 'an array with NaN/inf'}")
+    return arr
+
+
+def check_choice(name: str, value: object, choices: Iterable[object]) -> object:
+    """Check that ``value`` is one of ``choices`` and return it."""
+    choices = tuple(choices)
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(repr(c) for c in choices)}; got {value!r}")
+    return value
+
+
+def check_positive(name: str, value: object) -> float:
+    """Check that ``value`` is a finite number > 0 and return it as float."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
+    if not np.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def check_nonnegative(name: str, value: object) -> float:
+    """Check that ``value`` is a finite number >= 0 and return it as float."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a non-negative number, got {value!r}") from exc
+    if not np.isfinite(v) or v < 0.0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v

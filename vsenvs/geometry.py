@@ -1,0 +1,290 @@
+"""Rigid-body geometry on SO(3) and SE(3).
+
+Conventions (see DESIGN.md):
+
+* A pose ``aMb`` is the 4x4 homogeneous matrix of frame b expressed in frame a (ViSP naming), so a point
+  ``bP`` (homogeneous) maps to ``aP = aMb @ bP``, and ``aMc = aMb @ bMc``.
+* A twist ``u = (v, w)`` is linear velocity first (m/s), angular velocity second (rad/s), expressed in the
+  moving frame. A frame moving with constant twist ``u`` for ``dt`` seconds goes from ``wMc`` to
+  ``wMc @ exp_se3(u * dt)``; a static point then moves in that frame as ``dP/dt = -v - w x P``.
+* ``theta_u(R)`` is the rotation vector ``theta * axis`` (ViSP's ``vpThetaUVector``), with theta in [0, pi].
+
+Every function validates its input and raises ``ValueError`` naming the argument on a wrong shape, a
+non-finite entry, or a matrix that is not a rotation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vsenvs._checks import as_array, check_nonnegative
+
+__all__ = [
+    "skew",
+    "vex",
+    "exp_so3",
+    "log_so3",
+    "theta_u",
+    "axis_angle",
+    "exp_se3",
+    "log_se3",
+    "homogeneous",
+    "inverse",
+    "compose",
+    "twist_transform",
+    "integrate_pose",
+    "rotation_about",
+    "rotation_error_deg",
+    "check_rotation",
+    "check_pose",
+]
+
+_ROT_TOL = 1e-6
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix ``[w]x`` of a 3-vector, so that ``skew(a) @ b == cross(a, b)``.
+
+    Args:
+        w: (3,) vector.
+
+    Returns:
+        (3, 3) skew-symmetric matrix.
+    """
+    w = as_array("w", w, (3,))
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def vex(S: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`skew`: the 3-vector of the skew-symmetric part of ``S``.
+
+    Args:
+        S: (3, 3) matrix; only its skew-symmetric part ``(S - S^T)/2`` is used.
+
+    Returns:
+        (3,) vector ``w`` with ``skew(w) == (S - S^T)/2``.
+    """
+    S = as_array("S", S, (3, 3))
+    return 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
+
+
+def check_rotation(name: str, R: object) -> np.ndarray:
+    """Return ``R`` as a (3, 3) array after checking it is a proper rotation (R^T R = I, det R = +1)."""
+    R = as_array(name, R, (3, 3))
+    if np.max(np.abs(R.T @ R - np.eye(3))) > _ROT_TOL or np.linalg.det(R) < 0.0:
+        raise ValueError(f"{name} must be a rotation matrix (orthonormal with det +1), got {R.tolist()}")
+    return R
+
+
+def check_pose(name: str, M: object) -> np.ndarray:
+    """Return ``M`` as a (4, 4) array after checking it is a homogeneous rigid transform."""
+    M = as_array(name, M, (4, 4))
+    check_rotation(f"{name}[:3, :3]", M[:3, :3])
+    if np.max(np.abs(M[3] - np.array([0.0, 0.0, 0.0, 1.0]))) > _ROT_TOL:
+        raise ValueError(f"{name} must have last row (0, 0, 0, 1), got {M[3].tolist()}")
+    return M
+
+
+def exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix ``exp([w]x)`` of a rotation vector (Rodrigues' formula).
+
+    Args:
+        w: (3,) rotation vector ``theta * axis`` in radians.
+
+    Returns:
+        (3, 3) rotation matrix.
+    """
+    w = as_array("w", w, (3,))
+    theta2 = float(w @ w)
+    W = skew(w)
+    if theta2 < 1e-12:
+        # Second-order Taylor expansion; exact to machine precision at this size.
+        return np.eye(3) + W + 0.5 * (W @ W)
+    theta = np.sqrt(theta2)
+    return np.eye(3) + (np.sin(theta) / theta) * W + ((1.0 - np.cos(theta)) / theta2) * (W @ W)
+
+
+def axis_angle(R: np.ndarray) -> tuple[float, np.ndarray]:
+    """Angle in [0, pi] and unit axis of a rotation matrix; the axis is (1, 0, 0) for the identity.
+
+    Args:
+        R: (3, 3) rotation matrix.
+
+    Returns:
+        ``(theta, axis)`` with ``exp_so3(theta * axis) == R``.
+
+    Raises:
+        ValueError: when ``R`` is not a rotation (the logarithm is undefined).
+    """
+    R = check_rotation("R", R)
+    a = vex(R)  # sin(theta) * axis
+    s = float(np.linalg.norm(a))
+    c = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
+    theta = float(np.arctan2(s, c))
+    if theta < 1e-9:
+        return 0.0, np.array([1.0, 0.0, 0.0])
+    if c > -0.9:
+        return theta, a / s
+    # Near pi, sin(theta) is small: read the axis from the symmetric part (1 - cos) u u^T.
+    B = 0.5 * (R + R.T) - c * np.eye(3)
+    k = int(np.argmax(np.diag(B)))
+    axis = B[:, k] / np.sqrt(B[k, k])
+    axis /= np.linalg.norm(axis)
+    if axis @ a < 0.0:
+        axis = -axis
+    return theta, axis
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector ``theta * axis`` of a rotation matrix (inverse of :func:`exp_so3`), theta in [0, pi].
+
+    Args:
+        R: (3, 3) rotation matrix.
+
+    Returns:
+        (3,) rotation vector in radians.
+    """
+    theta, axis = axis_angle(R)
+    return theta * axis
+
+
+def theta_u(R: np.ndarray) -> np.ndarray:
+    """The theta-u feature of a rotation (ViSP ``vpThetaUVector``); identical to :func:`log_so3`."""
+    return log_so3(R)
+
+
+def _left_jacobian_so3(w: np.ndarray) -> np.ndarray:
+    """V(w) such that the translation of ``exp_se3((v, w))`` is ``V(w) @ v``."""
+    theta2 = float(w @ w)
+    W = skew(w)
+    if theta2 < 1e-12:
+        return np.eye(3) + 0.5 * W + (W @ W) / 6.0
+    theta = np.sqrt(theta2)
+    return np.eye(3) + ((1.0 - np.cos(theta)) / theta2) * W + ((theta - np.sin(theta)) / (theta2 * theta)) * (W @ W)
+
+
+def exp_se3(u: np.ndarray) -> np.ndarray:
+    """Homogeneous matrix ``exp(u^)`` of a twist, linear part first.
+
+    Args:
+        u: (6,) twist ``(v, w)``: v in m, w in rad (a velocity times a duration).
+
+    Returns:
+        (4, 4) homogeneous transform: the displacement of a frame moving with constant body twist u for unit time.
+    """
+    u = as_array("u", u, (6,))
+    M = np.eye(4)
+    M[:3, :3] = exp_so3(u[3:])
+    M[:3, 3] = _left_jacobian_so3(u[3:]) @ u[:3]
+    return M
+
+
+def log_se3(M: np.ndarray) -> np.ndarray:
+    """Twist ``u = (v, w)`` with ``exp_se3(u) == M`` (inverse of :func:`exp_se3`), rotation angle in [0, pi].
+
+    Args:
+        M: (4, 4) homogeneous transform.
+
+    Returns:
+        (6,) twist, linear part first.
+    """
+    M = check_pose("M", M)
+    w = log_so3(M[:3, :3])
+    v = np.linalg.solve(_left_jacobian_so3(w), M[:3, 3])
+    return np.concatenate([v, w])
+
+
+def homogeneous(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Homogeneous matrix ``[[R, t], [0, 1]]`` from a (3, 3) rotation and a (3,) translation in metres."""
+    R = check_rotation("R", R)
+    t = as_array("t", t, (3,))
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return M
+
+
+def inverse(aMb: np.ndarray) -> np.ndarray:
+    """Inverse of a homogeneous transform: ``bMa`` from ``aMb``, computed as ``[[R^T, -R^T t], [0, 1]]``."""
+    aMb = check_pose("aMb", aMb)
+    R, t = aMb[:3, :3], aMb[:3, 3]
+    bMa = np.eye(4)
+    bMa[:3, :3] = R.T
+    bMa[:3, 3] = -R.T @ t
+    return bMa
+
+
+def compose(*poses: np.ndarray) -> np.ndarray:
+    """Product of homogeneous transforms left to right: ``compose(aMb, bMc, cMd) == aMd``."""
+    if not poses:
+        raise ValueError("compose needs at least one pose, got none")
+    out = np.eye(4)
+    for i, M in enumerate(poses):
+        out = out @ check_pose(f"poses[{i}]", M)
+    return out
+
+
+def twist_transform(aMb: np.ndarray) -> np.ndarray:
+    """Velocity twist matrix ``aVb`` that maps a twist expressed in frame b to frame a.
+
+    ``aVb = [[aRb, [atb]x aRb], [0, aRb]]`` (ViSP ``vpVelocityTwistMatrix``), twist order (v, w).
+
+    Args:
+        aMb: (4, 4) pose of frame b in frame a.
+
+    Returns:
+        (6, 6) matrix with ``u_a = aVb @ u_b``.
+    """
+    aMb = check_pose("aMb", aMb)
+    R, t = aMb[:3, :3], aMb[:3, 3]
+    V = np.zeros((6, 6))
+    V[:3, :3] = R
+    V[:3, 3:] = skew(t) @ R
+    V[3:, 3:] = R
+    return V
+
+
+def integrate_pose(wMc: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """Pose after moving with a constant body twist for ``dt`` seconds: ``wMc @ exp_se3(u * dt)``.
+
+    Args:
+        wMc: (4, 4) pose of the moving frame c in the world frame w.
+        u: (6,) twist (v in m/s, w in rad/s) expressed in frame c.
+        dt: duration in seconds (>= 0).
+
+    Returns:
+        (4, 4) new pose ``wMc'``. The result is re-orthonormalised so that long integrations stay rigid.
+    """
+    wMc = check_pose("wMc", wMc)
+    u = as_array("u", u, (6,))
+    dt = check_nonnegative("dt", dt)
+    M = wMc @ exp_se3(u * dt)
+    # Project the rotation back onto SO(3) (polar decomposition) to stop round-off drift.
+    U, _, Vt = np.linalg.svd(M[:3, :3])
+    M[:3, :3] = U @ Vt
+    return M
+
+
+def rotation_about(axis: str | np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix of ``angle`` radians about ``axis`` ("x", "y", "z" or a (3,) vector, normalised here)."""
+    if isinstance(axis, str):
+        lookup = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+        if axis not in lookup:
+            raise ValueError(f"axis must be 'x', 'y', 'z' or a 3-vector, got {axis!r}")
+        a = np.array(lookup[axis])
+    else:
+        a = as_array("axis", axis, (3,))
+        n = np.linalg.norm(a)
+        if n < 1e-12:
+            raise ValueError("axis must be a non-zero 3-vector")
+        a = a / n
+    return exp_so3(a * float(angle))
+
+
+def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:
+    """Angle in degrees of ``R_true @ R_est^T`` (the geodesic distance between two rotations)."""
+    R_true = check_rotation("R_true", R_true)
+    R_est = check_rotation("R_est", R_est)
+    c = float(np.clip((np.trace(R_true @ R_est.T) - 1.0) / 2.0, -1.0, 1.0))
+    s = float(np.linalg.norm(vex(R_true @ R_est.T)))
+    return float(np.degrees(np.arctan2(s, c)))
