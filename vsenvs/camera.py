@@ -105,6 +105,9 @@ class PinholeCamera:
 
     def scaled(self, width: int, height: int) -> PinholeCamera:
         """The same field of view at another image size (pixel-centre convention kept)."""
+        for name, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+                raise ValueError(f"{name} must be a positive integer number of pixels, got {value!r}")
         sx, sy = width / self.width, height / self.height
         return PinholeCamera(fx=self.fx * sx, fy=self.fy * sy, cx=(self.cx + 0.5) * sx - 0.5,
                              cy=(self.cy + 0.5) * sy - 0.5, width=width, height=height)
@@ -147,6 +150,8 @@ class PinholeCamera:
     def in_image(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Bool mask of pixels inside the image, at least ``margin`` pixels from the border: (N, 2) -> (N,)."""
         uv = np.asarray(uv, dtype=np.float64)
+        if uv.shape[-1:] != (2,):
+            raise ValueError(f"uv must have shape (2,) or (N, 2), got shape {uv.shape}")
         u, v = uv[..., 0], uv[..., 1]
         with np.errstate(invalid="ignore"):
             return ((u >= -0.5 + margin) & (u <= self.width - 0.5 - margin)

@@ -121,8 +121,11 @@ def axis_angle(R: np.ndarray) -> tuple[float, np.ndarray]:
     s = float(np.linalg.norm(a))
     c = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
     theta = float(np.arctan2(s, c))
-    if theta < 1e-9:
+    if s == 0.0 and c > 0.0:
         return 0.0, np.array([1.0, 0.0, 0.0])
+    if theta < 1e-6:
+        # sin(theta) = theta to 1e-13 relative here: the axis from vex(R) keeps tiny rotations exact.
+        return s, a / s
     if c > -0.9:
         return theta, a / s
     # Near pi, sin(theta) is small: read the axis from the symmetric part (1 - cos) u u^T.

@@ -1,0 +1,134 @@
+"""Checks every registered environment must pass: Gymnasium's and SB3's checkers, determinism, bad input."""
+
+from __future__ import annotations
+
+import gc
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import vsenvs
+
+OBS_MODES = ("features", "rgb", "rgb+features")
+
+
+def _make(env_id: str, **kwargs):
+    return gym.make(env_id, robot=kwargs.pop("robot", "free"), **kwargs)
+
+
+@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("obs_mode", OBS_MODES)
+def test_checkers_pass_without_warnings(env_id: str, obs_mode: str) -> None:
+    env = _make(env_id, obs_mode=obs_mode)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped, warn=True)
+    env.close()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+def test_random_steps_and_reward_terms(env_id: str) -> None:
+    env = _make(env_id)
+    env.action_space.seed(0)
+    obs, info = env.reset(seed=0)
+    for _ in range(300):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert reward == sum(info["reward_terms"].values())
+        assert np.isfinite(reward)
+        if terminated or truncated:
+            obs, info = env.reset()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+def test_same_seed_same_trajectory(env_id: str) -> None:
+    envs = [_make(env_id, pixel_noise=0.5), _make(env_id, pixel_noise=0.5)]
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-1, 1, size=(200, 6)).astype(np.float32)
+    runs = []
+    for env in envs:
+        obs, info = env.reset(seed=7)
+        trace = [(obs, 0.0, info)]
+        for a in actions:
+            obs, r, term, trunc, info = env.step(a)
+            trace.append((obs, r, info))
+            if term or trunc:
+                obs, info = env.reset()
+                trace.append((obs, 0.0, info))
+        runs.append(trace)
+        env.close()
+    assert len(runs[0]) == len(runs[1])
+    for (o1, r1, i1), (o2, r2, i2) in zip(*runs):
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+        assert i1.keys() == i2.keys()
+        for key in i1:
+            if isinstance(i1[key], dict):
+                assert i1[key] == i2[key]
+            else:
+                np.testing.assert_array_equal(np.asarray(i1[key]), np.asarray(i2[key]), err_msg=key)
+
+
+@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+def test_info_has_every_design_key(env_id: str) -> None:
+    env = _make(env_id)
+    _, info = env.reset(seed=1)
+    _, _, _, _, info2 = env.step(np.zeros(6, dtype=np.float32))
+    for key in ("task_error", "estimation_error", "reward_terms", "estimate", "true_value", "features",
+                "desired_features", "depths", "sigma_min", "camera_pose", "camera_velocity", "visible",
+                "is_success"):
+        assert key in info, key
+        assert key in info2, key
+    assert info2["camera_pose"].shape == (4, 4)
+    assert info2["camera_velocity"].shape == (6,)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("bad", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(5), np.zeros((6, 1))])
+def test_bad_actions_raise(env_id: str, bad: np.ndarray) -> None:
+    env = _make(env_id)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(6,\)|finite"):
+        env.step(bad)
+    env.close()
+
+
+@pytest.mark.parametrize("kwargs, accepted", [
+    ({"robot": "ur5"}, "'panda', 'free'"),
+    ({"obs_mode": "depth"}, "'features', 'rgb', 'rgb\\+features'"),
+    ({"measurement": "lidar"}, "'projection', 'image'"),
+    ({"control_mode": "torque"}, "'kinematic', 'dynamic'"),
+])
+def test_unknown_argument_values_list_the_accepted_ones(kwargs: dict, accepted: str) -> None:
+    for env_id in vsenvs.ENV_IDS:
+        with pytest.raises(ValueError, match=accepted):
+            gym.make(env_id, **kwargs)
+
+
+def test_unknown_id_fails_with_gymnasiums_error() -> None:
+    with pytest.raises(gym.error.Error):
+        gym.make("vsenvs/NoSuchEnv-v0")
+
+
+def test_close_twice_and_no_client_leak() -> None:
+    import pybullet as p
+
+    def connected() -> int:
+        return sum(p.getConnectionInfo(i)["isConnected"] for i in range(64))
+
+    start = connected()
+    for env_id in vsenvs.ENV_IDS:
+        env = gym.make(env_id, robot="panda")
+        env.reset(seed=0)
+        env.close()
+        env.close()
+    gc.collect()
+    assert connected() == start

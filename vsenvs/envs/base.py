@@ -1,0 +1,329 @@
+"""The thin base environment: it wires a robot carrying a camera, the targets, a feature measurement, an observer and
+a reward made of named terms. Concrete environments choose the targets, the features, the observer and the defaults.
+
+Step order (every environment):
+
+1. the action in [-1, 1]^6 is checked and mapped to a camera twist ``u = (v, w)`` (camera frame, linear first):
+   ``v = a[:3] * max_linear_velocity`` rescaled to norm ``<= max_linear_velocity``,
+   ``w = a[3:] * max_angular_velocity``;
+2. the robot realises the twist for ``dt`` seconds (``info["camera_velocity"]`` is the twist actually achieved);
+3. the features are measured at the new pose (projection of the known geometry plus Gaussian pixel noise, or OpenCV
+   detection in the rendered image);
+4. the observer is updated with the measured features and the applied twist (skipped when the target is not visible);
+5. the reward terms, the termination and the observation are computed from the new state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
+from vsenvs.camera import PinholeCamera
+from vsenvs.sim import Simulation, make_robot
+
+__all__ = ["VisualServoEnv", "Measurement", "ROBOTS", "OBS_MODES", "MEASUREMENTS", "CONTROL_MODES"]
+
+ROBOTS = ("panda", "free")
+OBS_MODES = ("features", "rgb", "rgb+features")
+MEASUREMENTS = ("projection", "image")
+CONTROL_MODES = ("kinematic", "dynamic")
+
+
+@dataclass
+class Measurement:
+    """One measurement of the features at the current camera pose.
+
+    Attributes:
+        s: the measured feature vector, flat float64 (the convention is the environment's, see its docstring).
+        visible: True when every feature is in the image (and was detected, for image measurement).
+        centroid: (2,) normalized image coordinates of the target's centroid (NaN when not visible).
+        pixels: (K, 2) pixel positions of what was measured, for drawing (may be empty).
+    """
+
+    s: np.ndarray
+    visible: bool
+    centroid: np.ndarray
+    pixels: np.ndarray
+
+
+def as_camera(camera: PinholeCamera | dict | None) -> PinholeCamera:
+    """The camera of an environment argument: a PinholeCamera, a dict of its fields, or a dict of
+    ``width, height, fov_y_deg`` (``PinholeCamera.from_fov``); ``None`` gives ``PinholeCamera.default()``."""
+    if camera is None:
+        return PinholeCamera.default()
+    if isinstance(camera, PinholeCamera):
+        return camera
+    if isinstance(camera, dict):
+        keys = set(camera)
+        try:
+            if keys <= {"width", "height", "fov_y_deg"}:
+                return PinholeCamera.from_fov(**camera)
+            return PinholeCamera(**camera)
+        except TypeError as exc:
+            raise ValueError(
+                "camera must be a PinholeCamera, a dict of fx, fy, cx, cy, width, height, or a dict of "
+                f"width, height, fov_y_deg; got keys {sorted(keys)}"
+            ) from exc
+    raise ValueError(f"camera must be a PinholeCamera or a dict, got {type(camera).__name__}")
+
+
+class VisualServoEnv(gym.Env):
+    """Base class of every vsenvs environment (see the module docstring for the step order).
+
+    Subclasses set the class attributes below and implement the hooks ``_feature_bounds``, ``_spawn``,
+    ``_measure``, ``_reset_observer``, ``_update_observer``, ``_estimation``, ``_feature_vector`` and, where they
+    differ from the defaults, ``_task``, ``_extra_info`` and ``_success_now``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    #: names of the reward terms, in the order they are summed.
+    reward_term_names: ClassVar[tuple[str, ...]] = ("estimation", "task", "effort", "visibility")
+    default_reward_weights: ClassVar[dict[str, float]] = {"estimation": 1.0, "task": 0.0, "effort": 0.01,
+                                                          "visibility": 1.0}
+    default_dt: ClassVar[float] = 0.04
+    default_max_linear_velocity: ClassVar[float] = 0.1
+    default_max_angular_velocity: ClassVar[float] = 0.5
+    #: relative estimation error under which the estimate counts as converged.
+    estimation_tolerance: ClassVar[float] = 0.02
+    #: task error (normalized coordinates) under which the task counts as converged.
+    task_tolerance: ClassVar[float] = 0.005
+    #: how long (s) the success condition must hold before the episode ends in success.
+    success_hold_time: ClassVar[float] = 0.2
+    #: features closer than this to the image border (pixels) count as lost.
+    border_margin: ClassVar[float] = 2.0
+
+    def __init__(
+        self,
+        robot: str = "panda",
+        dt: float | None = None,
+        obs_mode: str = "features",
+        measurement: str = "projection",
+        pixel_noise: float = 0.0,
+        camera: PinholeCamera | dict | None = None,
+        max_linear_velocity: float | None = None,
+        max_angular_velocity: float | None = None,
+        reward_weights: dict[str, float] | None = None,
+        render_mode: str | None = None,
+        image_size: tuple[int, int] = (84, 84),
+        control_mode: str = "kinematic",
+    ) -> None:
+        super().__init__()
+        self.robot_name = check_choice("robot", robot, ROBOTS)
+        self.obs_mode = check_choice("obs_mode", obs_mode, OBS_MODES)
+        self.measurement = check_choice("measurement", measurement, MEASUREMENTS)
+        self.control_mode = check_choice("control_mode", control_mode, CONTROL_MODES)
+        self.render_mode = check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        self.dt = check_positive("dt", self.default_dt if dt is None else dt)
+        self.pixel_noise = check_nonnegative("pixel_noise", pixel_noise)
+        vmax = self.default_max_linear_velocity if max_linear_velocity is None else max_linear_velocity
+        wmax = self.default_max_angular_velocity if max_angular_velocity is None else max_angular_velocity
+        self.max_linear_velocity = check_positive("max_linear_velocity", vmax)
+        self.max_angular_velocity = check_positive("max_angular_velocity", wmax)
+        self.camera = as_camera(camera)
+        size = tuple(int(v) for v in np.asarray(image_size).reshape(-1))
+        if len(size) != 2 or min(size) < 36:
+            raise ValueError(f"image_size must be (height, width) with both >= 36 pixels, got {image_size!r}")
+        self.image_size = size
+        self.obs_camera = self.camera.scaled(width=size[1], height=size[0])
+        weights = dict(self.default_reward_weights)
+        for key, value in (reward_weights or {}).items():
+            check_choice("reward_weights key", key, self.reward_term_names)
+            weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
+        self.reward_weights = weights
+
+        self.sim = Simulation()
+        self.robot = make_robot(self.robot_name, self.sim, control_mode=self.control_mode)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        low, high = self._feature_bounds()
+        self._feature_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        image = spaces.Box(0, 255, shape=(*self.image_size, 3), dtype=np.uint8)
+        if self.obs_mode == "features":
+            self.observation_space = self._feature_space
+        elif self.obs_mode == "rgb":
+            self.observation_space = image
+        else:
+            self.observation_space = spaces.Dict({"features": self._feature_space, "rgb": image})
+        self._t = 0.0
+        self._hold = 0.0
+        self._last_twist = np.zeros(6)
+        self._meas: Measurement | None = None
+
+    # ------------------------------------------------------------------ action mapping
+    def action_to_twist(self, action: np.ndarray) -> np.ndarray:
+        """Camera twist (6,) (m/s, rad/s; camera frame) of an action in [-1, 1]^6 (checked: shape, finiteness)."""
+        a = np.clip(as_array("action", action, (6,)), -1.0, 1.0)
+        v = a[:3] * self.max_linear_velocity
+        speed = float(np.linalg.norm(v))
+        if speed > self.max_linear_velocity:
+            v = v * (self.max_linear_velocity / speed)
+        return np.concatenate([v, a[3:] * self.max_angular_velocity])
+
+    def twist_to_action(self, twist: np.ndarray) -> np.ndarray:
+        """Action (6,) float32 whose mapped twist is ``twist`` after uniform saturation to the env's bounds.
+
+        The linear part is scaled (not clipped per axis) to norm ``<= max_linear_velocity``; the angular part is
+        scaled uniformly so that every component is within ``max_angular_velocity``.
+        """
+        u = as_array("twist", twist, (6,))
+        v, w = u[:3].copy(), u[3:].copy()
+        speed = float(np.linalg.norm(v))
+        if speed > self.max_linear_velocity:
+            v *= self.max_linear_velocity / speed
+        peak = float(np.max(np.abs(w)))
+        if peak > self.max_angular_velocity:
+            w *= self.max_angular_velocity / peak
+        a = np.concatenate([v / self.max_linear_velocity, w / self.max_angular_velocity])
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    # ------------------------------------------------------------------ hooks
+    def _feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Low/high bounds of the flat feature observation."""
+        raise NotImplementedError
+
+    def _spawn(self, options: dict[str, Any]) -> None:
+        """Draw and build the targets (and any per-episode state) relative to the current camera pose."""
+        raise NotImplementedError
+
+    def _measure(self) -> Measurement:
+        """Measure the features at the current pose."""
+        raise NotImplementedError
+
+    def _reset_observer(self) -> None:
+        """Draw the observer's initial estimate and reset it from the first measurement ``self._meas``."""
+        raise NotImplementedError
+
+    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
+        """(relative estimation error, estimate, true value, sigma_min) at the current state."""
+        raise NotImplementedError
+
+    def _task(self, meas: Measurement) -> tuple[float, np.ndarray]:
+        """(task error, desired features); estimation-only environments return (0.0, empty)."""
+        return 0.0, np.zeros(0)
+
+    def _feature_vector(self, meas: Measurement) -> np.ndarray:
+        raise NotImplementedError
+
+    def _extra_info(self, meas: Measurement) -> dict[str, Any]:
+        return {}
+
+    def _success_now(self, estimation_error: float, task_error: float) -> bool:
+        return estimation_error < self.estimation_tolerance
+
+    def _reset_robot(self, options: dict[str, Any]) -> None:
+        self.robot.reset()
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        self._t = 0.0
+        self._hold = 0.0
+        self._last_twist = np.zeros(6)
+        self.sim.clear_targets()
+        self._reset_robot(options)
+        self._spawn(options)
+        self._meas = self._measure()
+        self._reset_observer()
+        return self._observation(self._meas), self._info(self._meas, terms=None)
+
+    def step(self, action: np.ndarray):
+        if self._meas is None:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_action(action)
+        result = self.robot.apply_camera_twist(self.action_to_twist(a), self.dt)
+        self._last_twist = np.asarray(result.applied, dtype=np.float64)
+        self._t += self.dt
+        meas = self._measure()
+        self._meas = meas
+        if meas.visible:
+            self._update_observer(meas, self._last_twist)
+        est_err = self._estimation()[0]
+        task_err = self._task(meas)[0]
+        terms = self._reward_terms(est_err, task_err, a, meas.visible)
+        reward = float(sum(terms.values()))
+        if meas.visible and self._success_now(est_err, task_err):
+            self._hold += self.dt
+        else:
+            self._hold = 0.0
+        success = self._hold >= self.success_hold_time - 1e-9
+        failure = not meas.visible
+        info = self._info(meas, terms, success=success)
+        return self._observation(meas), reward, bool(success or failure), False, info
+
+    @staticmethod
+    def _check_action(action: np.ndarray) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be a numeric array of shape (6,), got {type(action).__name__}") from exc
+        if a.shape != (6,):
+            raise ValueError(f"action must have shape (6,) (a camera twist (v, w) in [-1, 1]), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        return np.clip(a, -1.0, 1.0)
+
+    def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
+        w = self.reward_weights
+        # Errors beyond 200 % (estimation) or 2 (task, normalized units) are equally bad; info keeps raw values.
+        return {
+            "estimation": -w["estimation"] * min(est_err, 2.0),
+            "task": -w["task"] * min(task_err, 2.0),
+            "effort": -w["effort"] * float(action @ action) / 6.0,
+            "visibility": -w["visibility"] * (0.0 if visible else 1.0),
+        }
+
+    def _observation(self, meas: Measurement):
+        if self.obs_mode == "rgb":
+            return self._render_obs()
+        space = self._feature_space
+        features = np.clip(self._feature_vector(meas).astype(np.float32), space.low, space.high)
+        if self.obs_mode == "features":
+            return features
+        return {"features": features, "rgb": self._render_obs()}
+
+    def _render_obs(self) -> np.ndarray:
+        return self.sim.render(self.obs_camera, self.robot.camera_pose())
+
+    def _info(self, meas: Measurement, terms: dict[str, float] | None, success: bool = False) -> dict[str, Any]:
+        est_err, estimate, true_value, sigma_min = self._estimation()
+        task_err, desired = self._task(meas)
+        if terms is None:
+            terms = {name: 0.0 for name in self.reward_term_names}
+        info = {
+            "task_error": float(task_err),
+            "estimation_error": float(est_err),
+            "reward_terms": terms,
+            "estimate": np.array(estimate, dtype=np.float64),
+            "true_value": np.array(true_value, dtype=np.float64),
+            "features": meas.s.copy(),
+            "desired_features": np.array(desired, dtype=np.float64),
+            "sigma_min": float(sigma_min),
+            "camera_pose": self.robot.camera_pose().copy(),
+            "camera_velocity": self._last_twist.copy(),
+            "visible": bool(meas.visible),
+            "centroid": meas.centroid.copy(),
+            "is_success": bool(success),
+            "time": float(self._t),
+        }
+        info.update(self._extra_info(meas))
+        return info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self.sim.render(self.camera, self.robot.camera_pose())
+
+    def close(self) -> None:
+        sim = getattr(self, "sim", None)
+        if sim is not None:
+            sim.close()
+        super().close()

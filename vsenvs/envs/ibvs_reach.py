@@ -1,0 +1,175 @@
+"""IBVSReach-v0 and ActiveIBVS-v0: bring four image points to their desired positions (with unknown depths)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from vsenvs._checks import as_array
+from vsenvs.envs.base import Measurement
+from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
+from vsenvs.geometry import check_pose, exp_so3, inverse
+
+__all__ = ["IBVSReachEnv", "ActiveIBVSEnv", "SQUARE_POINTS", "DEFAULT_CDMO"]
+
+#: The target: a square of side 0.1 m in the plane z = 0 of the target frame o (metres).
+SQUARE_POINTS = np.array([[-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.05, 0.05, 0.0], [-0.05, 0.05, 0.0]])
+#: Desired pose of the target in the camera frame: facing the camera, 0.5 m ahead.
+DEFAULT_CDMO = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.5], [0.0, 0.0, 0.0, 1.0]])
+
+
+class IBVSReachEnv(PointDepthEnv):
+    """Bring 4 image points to their desired image positions; the depths are unknown and estimated on line.
+
+    ## Description
+
+    The target is a square of 4 points (side 0.1 m). The desired image ``s*`` is the projection of the points at
+    the desired pose ``cdMo`` (default: the square facing the camera 0.5 m ahead). The agent does not know the depths;
+    the observation carries the observer's estimates (active-SfM observer of chi = 1/Z for each point, or the EKF).
+
+    ## Action space
+
+    ``Box(-1, 1, (6,), float32)``: camera twist (v, w) in the camera frame, linear first; v scaled by
+    ``max_linear_velocity`` (default 0.25 m/s) and limited in norm to it, w by ``max_angular_velocity`` (default
+    1.0 rad/s) per component.
+
+    ## Observation space (``obs_mode="features"``)
+
+    | index | meaning | unit | range |
+    |---|---|---|---|
+    | 0 .. 7 | measured normalized image points s = (x1, y1, ..., x4, y4) | - | [-2, 2] |
+    | 8 .. 15 | error s - s* | - | [-4, 4] |
+    | 16 .. 19 | estimated depths Z-hat_k | m | [0, 5] |
+    | 20 .. 25 | the twist applied during the last step, divided by the action scale | - | [-1, 1] |
+
+    ## Rewards
+
+    ``task = -w_t min(||s - s*||, 2)`` (stacked normalized coordinates), ``estimation = -w_e min(e, 2)`` (mean
+    relative inverse-depth error), ``effort = -w_u |a|^2 / 6``, ``visibility = -w_v`` when a point is lost.
+    Defaults: w_t = 1, w_e = 0.1, w_u = 0.01, w_v = 1.
+
+    ## Starting state
+
+    ``cMo`` is ``cdMo`` displaced by a translation uniform in [-0.1, 0.1]^2 x [-0.1, 0.25] m and a rotation of
+    angle uniform in [0, 30] degrees about a uniform random axis (redrawn until all points are 20 px inside the
+    image). Initial depth estimates: one common value for the four points, the true mean depth times a factor
+    log-uniform in [1/2, 1/1.25] U [1.25, 2] (a fronto-parallel guess at the wrong distance).
+    ``reset(options=...)`` accepts ``"cMo"`` (initial pose of the target in the camera frame), ``"cdMo"`` (desired
+    pose), ``"points"`` ((N, 3) target-frame points) and ``"initial_depths"`` ((N,) m).
+
+    ## Episode end
+
+    Success: ``||s - s*|| < 0.005`` for 0.2 s. Failure: a point leaves the image. Truncation: 250 steps (10 s).
+
+    ## Arguments
+
+    The common arguments (``dt`` = 0.04 s), plus ``observer`` ("active-sfm" or "ekf") and ``observer_gain``.
+
+    ## Version history
+
+    * v0: initial version.
+    """
+
+    default_reward_weights: ClassVar[dict[str, float]] = {"estimation": 0.1, "task": 1.0, "effort": 0.01,
+                                                          "visibility": 1.0}
+    default_max_linear_velocity: ClassVar[float] = 0.25
+    default_max_angular_velocity: ClassVar[float] = 1.0
+    #: True for ActiveIBVS: success needs the estimate converged as well.
+    needs_estimate: ClassVar[bool] = False
+
+    def __init__(self, observer: str = "active-sfm", observer_gain: float | None = None, **kwargs: Any) -> None:
+        self.model_points = SQUARE_POINTS.copy()
+        super().__init__(n_points=4, observer=observer, observer_gain=observer_gain, **kwargs)
+
+    def _feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n_points
+        low = np.concatenate([np.full(2 * n, -2.0), np.full(2 * n, -4.0), np.zeros(n), -np.ones(6)])
+        high = np.concatenate([np.full(2 * n, 2.0), np.full(2 * n, 4.0), np.full(n, 5.0), np.ones(6)])
+        return low, high
+
+    def _draw_cMo(self, cdMo: np.ndarray) -> np.ndarray:
+        for _ in range(1000):
+            t = self.np_random.uniform([-0.1, -0.1, -0.1], [0.1, 0.1, 0.25])
+            axis = self.np_random.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            angle = np.radians(self.np_random.uniform(0.0, 30.0))
+            cMo = cdMo.copy()
+            cMo[:3, :3] = exp_so3(axis * angle) @ cdMo[:3, :3]
+            cMo[:3, 3] = cdMo[:3, 3] + t
+            cP = (cMo[:3, :3] @ self.model_points.T).T + cMo[:3, 3]
+            if np.all(cP[:, 2] > 0.1) and np.all(self.camera.project(cP).in_image) and np.all(
+                    self.camera.in_image(self.camera.project(cP).pixels, margin=20.0)):
+                return cMo
+        raise RuntimeError("could not draw a visible initial pose in 1000 tries")
+
+    def _spawn(self, options: dict[str, Any]) -> None:
+        if "points" in options:
+            pts = as_array("options['points']", options["points"], (None, 3))
+            if pts.shape[0] != self.n_points:
+                raise ValueError(f"options['points'] must have shape ({self.n_points}, 3), got {pts.shape}")
+            self.model_points = pts
+        else:
+            self.model_points = SQUARE_POINTS.copy()
+        self.cdMo = check_pose("options['cdMo']", options["cdMo"]) if "cdMo" in options else DEFAULT_CDMO.copy()
+        cMo = check_pose("options['cMo']", options["cMo"]) if "cMo" in options else self._draw_cMo(self.cdMo)
+        wMc = self.robot.camera_pose()
+        self._wMo = wMc @ cMo
+        self._wP = (self._wMo[:3, :3] @ self.model_points.T).T + self._wMo[:3, 3]
+        cdP = (self.cdMo[:3, :3] @ self.model_points.T).T + self.cdMo[:3, 3]
+        proj = self.camera.project(cdP)
+        self.desired_features = proj.normalized.reshape(-1)
+        self.desired_depths = cdP[:, 2].copy()
+        self.sim.add_points("points", self._wP, radius=0.008, rgba=(1.0, 0.0, 0.0, 1.0))
+        self._options = options
+
+    def _draw_initial_chi(self, chi: np.ndarray) -> np.ndarray:
+        # One common guess for the four points (a rough distance to the target): the true mean depth times a
+        # single factor, so the initial estimate is a fronto-parallel plane at the wrong distance.
+        factor = draw_initial_factor(self.np_random, 1)[0]
+        return np.full_like(chi, factor / np.mean(1.0 / chi))
+
+    def cMo(self) -> np.ndarray:
+        """(4, 4) true current pose of the target in the camera frame."""
+        return inverse(self.robot.camera_pose()) @ self._wMo
+
+    def _task(self, meas: Measurement) -> tuple[float, np.ndarray]:
+        # The task error is measured on the true (noise-free) projection, so that the metric is the same for
+        # every measurement mode; the agent sees the measured features.
+        s_true = self.camera.project(self.points_camera()).normalized.reshape(-1)
+        err = float(np.linalg.norm(s_true - self.desired_features)) if np.all(np.isfinite(s_true)) else 2.0
+        return err, self.desired_features
+
+    def _success_now(self, estimation_error: float, task_error: float) -> bool:
+        ok = task_error < self.task_tolerance
+        if self.needs_estimate:
+            ok = ok and estimation_error < self.estimation_tolerance
+        return ok
+
+    def _feature_vector(self, meas: Measurement) -> np.ndarray:
+        s = np.nan_to_num(meas.s, nan=0.0)
+        z_hat = np.clip(self._depth_estimates(), 0.0, 5.0)
+        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
+        return np.concatenate([s, s - self.desired_features, z_hat, self._last_twist / scale])
+
+    def _extra_info(self, meas: Measurement) -> dict[str, Any]:
+        info = super()._extra_info(meas)
+        info.update({"desired_depths": self.desired_depths.copy(), "cMo": self.cMo(), "cdMo": self.cdMo.copy()})
+        return info
+
+
+class ActiveIBVSEnv(IBVSReachEnv):
+    """Reach the visual goal of IBVSReach **and** finish with an accurate depth estimate.
+
+    The same scene, observation and action as :class:`IBVSReachEnv`; the reward weighs the task and the
+    estimation terms equally (w_t = w_e = 1), and success needs both ``||s - s*|| < 0.005`` and the relative
+    inverse-depth error below 2 %, held together for 0.2 s. Truncation: 250 steps (10 s).
+
+    ## Version history
+
+    * v0: initial version.
+    """
+
+    default_reward_weights: ClassVar[dict[str, float]] = {"estimation": 1.0, "task": 1.0, "effort": 0.01,
+                                                          "visibility": 1.0}
+    needs_estimate: ClassVar[bool] = True

@@ -1,0 +1,44 @@
+"""How the environments build their observers from :mod:`vsenvs.estimators` (one place for the defaults)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vsenvs.camera import PinholeCamera
+from vsenvs.estimators.active_sfm import ActiveSfMObserver
+from vsenvs.estimators.ekf import PointDepthEKF
+from vsenvs.estimators.sfm_models import PerspectivePointsModel
+
+__all__ = ["POINT_OBSERVERS", "DEFAULT_POINT_ALPHA", "point_model", "make_point_observer", "point_chi"]
+
+POINT_OBSERVERS = ("active-sfm", "ekf")
+#: alpha of the active-SfM point observer: at 0.1 m/s lateral speed (sigma^2 = 0.01 /s^2) the assigned error
+#: response has natural frequency sqrt(alpha) sigma = 4.5 rad/s (settling in about 1 s).
+DEFAULT_POINT_ALPHA = 2000.0
+
+
+def point_model(n_points: int) -> PerspectivePointsModel:
+    """The structure model of N points in planar projection (chi = 1/Z)."""
+    return PerspectivePointsModel(n_points)
+
+
+def make_point_observer(kind: str, n_points: int, s0: np.ndarray, chi0: np.ndarray, gain: float | None,
+                        pixel_noise: float, camera: PinholeCamera) -> ActiveSfMObserver | PointDepthEKF:
+    """An observer of the inverse depths of N points, reset to ``chi0`` (N,) at the first measurement ``s0``.
+
+    ``kind`` is "active-sfm" (gain = alpha, default :data:`DEFAULT_POINT_ALPHA`) or "ekf" (measurement std =
+    max(pixel_noise, 0.5 px) / f in normalized units; prior std of chi 100 % of the initial estimate).
+    """
+    s0 = np.asarray(s0, dtype=np.float64).reshape(n_points, 2)
+    if kind == "active-sfm":
+        obs = ActiveSfMObserver(point_model(n_points), alpha=DEFAULT_POINT_ALPHA if gain is None else gain)
+    else:
+        f = 0.5 * (camera.fx + camera.fy)
+        obs = PointDepthEKF(n_points, measurement_std=max(pixel_noise, 0.5) / f)
+    obs.reset(chi0, measurement=s0)
+    return obs
+
+
+def point_chi(observer: ActiveSfMObserver | PointDepthEKF) -> np.ndarray:
+    """The observer's current inverse depths (N,) in 1/m."""
+    return observer.estimate

@@ -1,0 +1,186 @@
+"""PointDepth-v0: move the camera so that the depth of observed points is estimated fast."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vsenvs._checks import as_array, check_choice
+from vsenvs.envs import observers
+from vsenvs.envs.base import Measurement, VisualServoEnv
+from vsenvs.envs.measure import detect_markers, project_points
+
+__all__ = ["PointDepthEnv", "draw_initial_factor"]
+
+MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)
+
+
+def draw_initial_factor(rng: np.random.Generator, size: int) -> np.ndarray:
+    """Multiplicative error of the initial estimate: log-uniform in [1/2, 1/1.25] U [1.25, 2], independently."""
+    mag = np.exp(rng.uniform(np.log(1.25), np.log(2.0), size=size))
+    sign = rng.choice(np.array([-1.0, 1.0]), size=size)
+    return mag**sign
+
+
+class PointDepthEnv(VisualServoEnv):
+    """Estimate the depth of N observed points (default 1) as fast as possible at a bounded camera speed.
+
+    ## Description
+
+    The camera (on the Panda's hand, or free-flying) observes N static points, drawn per episode in front of it.
+    The env's observer (active structure-from-motion nonlinear observer by default, ``observer="ekf"`` for the
+    extended Kalman filter) estimates the inverse depth chi = 1/Z of each point from the measured image points and
+    the known camera twist. The agent moves the camera; the depth becomes observable only under translation that is
+    not along the projection rays (MATH.md section 3): the observability is ``sigma_min = min_k |A_k v|^2``.
+
+    ## Action space
+
+    ``Box(-1, 1, (6,), float32)``: camera twist (v, w) in the camera frame, linear first; v is scaled by
+    ``max_linear_velocity`` (m/s) and limited in norm to it, w by ``max_angular_velocity`` (rad/s) per component.
+
+    ## Observation space (``obs_mode="features"``)
+
+    | index | meaning | unit | range |
+    |---|---|---|---|
+    | 0 .. 2N-1 | measured normalized image points (x1, y1, x2, y2, ...) | - | [-2, 2] |
+    | 2N .. 3N-1 | estimated depths Z-hat_k = 1/chi-hat_k | m | [0, 5] |
+    | 3N .. 3N+5 | the twist applied during the last step, divided by the action scale | - | [-1, 1] |
+
+    ``obs_mode="rgb"``: the eye-in-hand image (84 x 84 x 3 uint8 by default); ``"rgb+features"``: a Dict of both.
+
+    ## Rewards
+
+    ``reward = sum(info["reward_terms"].values())`` with
+    ``estimation = -w_e min(e, 2)``, e = mean_k |chi-hat_k - chi_k| / chi_k (relative inverse-depth error);
+    ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when a point is lost. Defaults w_e = 1, w_u = 0.01, w_v = 1.
+
+    ## Starting state
+
+    Each point at normalized position (x, y) uniform in [-0.25, 0.25]^2 and depth Z uniform in [0.5, 1.0] m from
+    the camera's starting pose (the Panda's home pose, or the free camera's default pose). The initial estimate of
+    each chi is the true one times a factor log-uniform in [1/2, 1/1.25] U [1.25, 2]. ``reset(options=...)``
+    accepts ``"points"`` ((N, 3) camera-frame positions, m) and ``"initial_depths"`` ((N,) Z-hat(0), m).
+
+    ## Episode end
+
+    Success (terminated, ``info["is_success"]``): the relative error stays below 2 % for 0.2 s. Failure
+    (terminated): a point leaves the image (2-pixel margin) or goes behind the camera. Truncation: 150 steps (6 s).
+
+    ## Arguments
+
+    The common arguments of :class:`vsenvs.envs.base.VisualServoEnv` (``robot``, ``dt`` = 0.04 s, ``obs_mode``,
+    ``measurement``, ``pixel_noise``, ``camera``, ``max_linear_velocity`` = 0.1 m/s, ``max_angular_velocity``
+    = 0.5 rad/s, ``reward_weights``, ``render_mode``, ``image_size``, ``control_mode``), plus ``n_points`` (default
+    1), ``observer`` ("active-sfm" or "ekf") and ``observer_gain`` (alpha of the active-SfM observer).
+
+    ## Version history
+
+    * v0: initial version.
+    """
+
+    def __init__(self, n_points: int = 1, observer: str = "active-sfm", observer_gain: float | None = None,
+                 **kwargs: Any) -> None:
+        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
+            raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
+        self.n_points = int(n_points)
+        self.observer_kind = check_choice("observer", observer, observers.POINT_OBSERVERS)
+        self.observer_gain = observer_gain
+        super().__init__(**kwargs)
+        self.structure_model = observers.point_model(self.n_points)
+        self._cP0 = np.zeros((self.n_points, 3))
+        self.observer = None
+
+    # -------------------------------------------------------------- geometry
+    def _feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n_points
+        low = np.concatenate([np.full(2 * n, -2.0), np.zeros(n), -np.ones(6)])
+        high = np.concatenate([np.full(2 * n, 2.0), np.full(n, 5.0), np.ones(6)])
+        return low, high
+
+    def _spawn(self, options: dict[str, Any]) -> None:
+        n = self.n_points
+        if "points" in options:
+            cP = as_array("options['points']", options["points"], (n, 3))
+            if np.any(cP[:, 2] <= 0.0):
+                raise ValueError("options['points'] must have Z > 0 (in front of the camera)")
+        else:
+            xy = self.np_random.uniform(-0.25, 0.25, size=(n, 2))
+            Z = self.np_random.uniform(0.5, 1.0, size=n)
+            cP = np.column_stack([xy * Z[:, None], Z])
+        wMc = self.robot.camera_pose()
+        self._wP = (wMc[:3, :3] @ cP.T).T + wMc[:3, 3]
+        self.sim.add_points("points", self._wP, radius=0.008, rgba=MARKER_RGBA)
+        self._options = options
+
+    def points_camera(self) -> np.ndarray:
+        """(N, 3) true positions of the points in the current camera frame, metres."""
+        wMc = self.robot.camera_pose()
+        return (self._wP - wMc[:3, 3]) @ wMc[:3, :3]
+
+    def _measure(self) -> Measurement:
+        cP = self.points_camera()
+        xy, uv, visible = project_points(self.camera, cP, self.pixel_noise, self.np_random, self.border_margin)
+        if self.measurement == "image" and visible:
+            rgb = self.sim.render(self.camera, self.robot.camera_pose())
+            uv, ok = detect_markers(rgb, MARKER_RGBA, uv)
+            visible = ok and bool(np.all(self.camera.in_image(uv, margin=self.border_margin)))
+            xy = self.camera.pixel_to_normalized(uv)
+        centroid = xy.mean(axis=0) if visible else np.full(2, np.nan)
+        return Measurement(s=xy.reshape(-1), visible=visible, centroid=centroid, pixels=uv)
+
+    # -------------------------------------------------------------- observer
+    def _reset_observer(self) -> None:
+        chi = 1.0 / self.points_camera()[:, 2]
+        if "initial_depths" in self._options:
+            Z0 = as_array("options['initial_depths']", self._options["initial_depths"], (self.n_points,))
+            if np.any(Z0 <= 0.0):
+                raise ValueError("options['initial_depths'] must be > 0")
+            chi0 = 1.0 / Z0
+        else:
+            chi0 = self._draw_initial_chi(chi)
+        self.observer = observers.make_point_observer(self.observer_kind, self.n_points, self._meas.s, chi0,
+                                                      gain=self.observer_gain, pixel_noise=self.pixel_noise,
+                                                      camera=self.camera)
+
+    def _draw_initial_chi(self, chi: np.ndarray) -> np.ndarray:
+        return chi * draw_initial_factor(self.np_random, self.n_points)
+
+    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
+        self.observer.update(meas.s, twist, self.dt)
+
+    def _chi_hat(self) -> np.ndarray:
+        return observers.point_chi(self.observer)
+
+    def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
+        chi = 1.0 / self.points_camera()[:, 2]
+        chi_hat = self._chi_hat()
+        err = float(np.mean(np.abs(chi_hat - chi) / chi))
+        sigma = self.structure_model.sigma_min(self._meas.s, self._last_twist[:3]) if self._meas.visible else 0.0
+        return err, chi_hat, chi, float(sigma)
+
+    def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
+        """(sigma_min, d sigma_min / d v (3,)) of the observer model at the current measured points, for a linear
+        velocity v (3,) in m/s."""
+        v = as_array("v", v, (3,))
+        return (float(self.structure_model.sigma_min(self._meas.s, v)),
+                np.asarray(self.structure_model.sigma_min_grad(self._meas.s, v), dtype=np.float64))
+
+    def _depth_estimates(self) -> np.ndarray:
+        chi_hat = self._chi_hat()
+        with np.errstate(divide="ignore"):
+            return np.where(chi_hat > 1e-6, 1.0 / np.maximum(chi_hat, 1e-6), np.inf)
+
+    def _feature_vector(self, meas: Measurement) -> np.ndarray:
+        s = np.nan_to_num(meas.s, nan=0.0)
+        z_hat = np.clip(self._depth_estimates(), 0.0, 5.0)
+        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
+        return np.concatenate([s, z_hat, self._last_twist / scale])
+
+    def _extra_info(self, meas: Measurement) -> dict[str, Any]:
+        z_hat = self._depth_estimates()
+        return {
+            "depths": self.points_camera()[:, 2].copy(),
+            "depth_estimates": z_hat,
+            "centroid_depth": float(np.mean(np.clip(z_hat, 0.05, 10.0))),
+        }

@@ -1,0 +1,334 @@
+"""Image moments of a planar object and their interaction matrices.
+
+Moments are stored in a square array ``m`` with ``m[i, j] = m_ij`` for ``i + j <= order`` (entries beyond the
+order are zero). Two kinds:
+
+* **dense**: ``m_ij = integral of x^i y^j`` over a region of the image (normalized coordinates), computed exactly
+  for a polygon with Green's theorem (:func:`polygon_moments`);
+* **discrete**: ``m_ij = sum_k x_k^i y_k^j`` over tracked points (:func:`discrete_moments`; ViSP ``DISCRETE``).
+
+The interaction matrices assume the observed object lies on the plane ``1/Z = A x + B y + C`` (``abc`` below;
+:func:`inverse_depth_plane` converts a plane ``AX + BY + CZ + D = 0``). The matrix of ``m_ij`` needs the moments
+up to order ``i + j + 1``. References: Chaumette, "Image moments: a general and useful set of features for visual
+servoing", T-RO 2004; ViSP ``vpFeatureMomentBasic``, ``...Area``, ``...GravityCenter``, ``...Centered``,
+``...Alpha``; Tahri & Chaumette for the discrete case.
+
+Derived features: area ``a = m00`` (for discrete moments, the number of points), centroid
+``(xg, yg) = (m10, m01)/m00``, centred moments ``mu_ij``, normalized centred moments ``n_ij = mu_ij / a`` and
+orientation ``alpha = atan2(2 mu11, mu20 - mu02)/2``.
+"""
+
+from __future__ import annotations
+
+from math import comb
+
+import numpy as np
+
+from vsenvs._checks import as_array
+from vsenvs.features._validate import inverse_depth_plane_abc, plane_abcd
+
+__all__ = [
+    "inverse_depth_plane",
+    "polygon_moments",
+    "discrete_moments",
+    "moments_order",
+    "centered_moments",
+    "area",
+    "centroid",
+    "orientation",
+    "moment_interaction",
+    "area_interaction",
+    "centroid_interaction",
+    "centered_moment_interaction",
+    "orientation_interaction",
+]
+
+
+def inverse_depth_plane(plane: np.ndarray) -> np.ndarray:
+    """Coefficients (A', B', C') of ``1/Z = A' x + B' y + C'`` for the plane ``AX + BY + CZ + D = 0``.
+
+    Args:
+        plane: (4,) ``(A, B, C, D)`` in the camera frame (metres), D != 0.
+
+    Returns:
+        (3,) ``-(A, B, C)/D``.
+    """
+    p = plane_abcd("plane", plane)
+    return -p[:3] / p[3]
+
+
+def _check_order(name: str, order: object) -> int:
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {order!r}")
+    return int(order)
+
+
+def _triangular_mask(order: int) -> np.ndarray:
+    idx = np.arange(order + 1)
+    return (idx[:, None] + idx[None, :]) <= order
+
+
+def polygon_moments(vertices: np.ndarray, order: int) -> np.ndarray:
+    """Exact dense moments ``m_ij`` (``i + j <= order``) of a simple polygon, by Green's theorem.
+
+    ``m_pq = sum_k (x_k y_{k+1} - x_{k+1} y_k) S_pq(k) / ((p + q + 2)(p + q + 1) C(p + q, p))`` with
+    ``S_pq(k) = sum_{i<=p, j<=q} C(i + j, i) C(p + q - i - j, q - j) x_k^i x_{k+1}^(p-i) y_k^j y_{k+1}^(q-j)``
+    (Steger 1996). Either vertex order is accepted: the sign is fixed so that ``m00 > 0``.
+
+    Args:
+        vertices: (N, 2) polygon vertices (N >= 3) in normalized image coordinates, in order around the boundary,
+            the polygon not self-intersecting.
+        order: highest total order ``i + j``.
+
+    Returns:
+        (order + 1, order + 1) array ``m`` with ``m[i, j] = m_ij``.
+
+    Raises:
+        ValueError: wrong shape, fewer than 3 vertices, or zero area.
+    """
+    V = as_array("vertices", vertices, (None, 2))
+    if V.shape[0] < 3:
+        raise ValueError(f"vertices must hold at least 3 points, got {V.shape[0]}")
+    order = _check_order("order", order)
+    x0, y0 = V[:, 0], V[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    cross = x0 * y1 - x1 * y0
+    powers = np.arange(order + 1)[:, None]
+    px0, px1, py0, py1 = x0**powers, x1**powers, y0**powers, y1**powers
+    m = np.zeros((order + 1, order + 1))
+    for p in range(order + 1):
+        for q in range(order + 1 - p):
+            s = np.zeros_like(cross)
+            for i in range(p + 1):
+                for j in range(q + 1):
+                    s += comb(i + j, i) * comb(p + q - i - j, q - j) * px0[i] * px1[p - i] * py0[j] * py1[q - j]
+            m[p, q] = float(cross @ s) / ((p + q + 2) * (p + q + 1) * comb(p + q, p))
+    box = float(np.ptp(x0) * np.ptp(y0))
+    if box == 0.0 or abs(m[0, 0]) <= 1e-12 * box:
+        raise ValueError(f"vertices must enclose a non-zero area, got a degenerate polygon (area {m[0, 0]:.3g})")
+    return m if m[0, 0] > 0.0 else -m
+
+
+def discrete_moments(points: np.ndarray, order: int) -> np.ndarray:
+    """Discrete moments ``m_ij = sum_k x_k^i y_k^j`` (``i + j <= order``) of N image points.
+
+    Args:
+        points: (N, 2) normalized coordinates, N >= 1.
+        order: highest total order ``i + j``.
+
+    Returns:
+        (order + 1, order + 1) array ``m`` with ``m[i, j] = m_ij`` (``m00 = N``).
+    """
+    X = as_array("points", points, (None, 2))
+    if X.shape[0] == 0:
+        raise ValueError("points must hold at least one point, got none")
+    order = _check_order("order", order)
+    powers = np.arange(order + 1)[:, None]
+    px, py = X[:, 0] ** powers, X[:, 1] ** powers
+    return (px @ py.T) * _triangular_mask(order)
+
+
+def _moments(name: str, m: object, need: int = 0) -> np.ndarray:
+    m = as_array(name, m)
+    if m.ndim != 2 or m.shape[0] != m.shape[1] or m.shape[0] == 0:
+        raise ValueError(f"{name} must be a square (K, K) array of moments m[i, j], got shape {m.shape}")
+    if m.shape[0] - 1 < need:
+        raise ValueError(f"{name} must hold the moments up to order {need}, got order {m.shape[0] - 1}")
+    if m[0, 0] <= 0.0:
+        raise ValueError(f"{name}[0, 0] (the area or number of points) must be > 0, got {m[0, 0]}")
+    return m
+
+
+def moments_order(m: np.ndarray) -> int:
+    """Highest total order held in a moment array (``K - 1`` for a (K, K) array)."""
+    return int(_moments("m", m).shape[0] - 1)
+
+
+def _get(m: np.ndarray, i: int, j: int) -> float:
+    """``m[i, j]`` with zero for negative indices (those terms always carry a zero factor)."""
+    return 0.0 if i < 0 or j < 0 else float(m[i, j])
+
+
+def area(m: np.ndarray) -> float:
+    """Area ``a = m00`` (dense) or number of points (discrete)."""
+    return float(_moments("m", m)[0, 0])
+
+
+def centroid(m: np.ndarray) -> np.ndarray:
+    """(2,) centroid ``(xg, yg) = (m10, m01)/m00``; needs order >= 1."""
+    m = _moments("m", m, 1)
+    return np.array([m[1, 0], m[0, 1]]) / m[0, 0]
+
+
+def centered_moments(m: np.ndarray) -> np.ndarray:
+    """Centred moments ``mu_ij = sum_{k<=i, l<=j} C(i, k) C(j, l) (-xg)^(i-k) (-yg)^(j-l) m_kl``, same order as m.
+
+    Args:
+        m: (K, K) moments with K >= 2.
+
+    Returns:
+        (K, K) array ``mu`` (``mu00 = m00``, ``mu10 = mu01 = 0``).
+    """
+    m = _moments("m", m, 1)
+    order = m.shape[0] - 1
+    xg, yg = m[1, 0] / m[0, 0], m[0, 1] / m[0, 0]
+    k = np.arange(order + 1)
+    # Binomial expansion matrices: Tx[i, k] = C(i, k) (-xg)^(i-k) for k <= i.
+    Cb = np.array([[comb(i, kk) for kk in k] for i in k], dtype=float)
+    expo = np.clip(k[:, None] - k[None, :], 0, None)
+    Tx = Cb * (-xg) ** expo
+    Ty = Cb * (-yg) ** expo
+    mu = Tx @ (m * _triangular_mask(order)) @ Ty.T
+    return mu * _triangular_mask(order)
+
+
+def orientation(m: np.ndarray) -> float:
+    """Orientation ``alpha = atan2(2 mu11, mu20 - mu02)/2`` in (-pi/2, pi/2] radians; needs order >= 2."""
+    mu = centered_moments(_moments("m", m, 2))
+    return float(0.5 * np.arctan2(2.0 * mu[1, 1], mu[2, 0] - mu[0, 2]))
+
+
+def moment_interaction(m: np.ndarray, i: int, j: int, abc: np.ndarray, discrete: bool = False) -> np.ndarray:
+    """(6,) interaction row of the moment ``m_ij`` of a planar object on ``1/Z = A x + B y + C``.
+
+    Dense (Chaumette 2004)::
+
+        m_vx = -i (A m_ij + B m_{i-1,j+1} + C m_{i-1,j}) - A m_ij
+        m_vy = -j (A m_{i+1,j-1} + B m_ij + C m_{i,j-1}) - B m_ij
+        m_vz = (i+j+3)(A m_{i+1,j} + B m_{i,j+1} + C m_ij) - C m_ij
+        m_wx = (i+j+3) m_{i,j+1} + j m_{i,j-1}
+        m_wy = -(i+j+3) m_{i+1,j} - i m_{i-1,j}
+        m_wz = i m_{i-1,j+1} - j m_{i+1,j-1}
+
+    Discrete: the trailing ``-A m_ij``, ``-B m_ij``, ``-C m_ij`` terms are dropped and ``i+j+3`` becomes ``i+j``.
+
+    Args:
+        m: (K, K) moments holding order ``i + j + 1``.
+        i, j: moment indices.
+        abc: (3,) ``(A, B, C)`` of ``1/Z = A x + B y + C`` (1/m).
+        discrete: True for discrete (point) moments.
+    """
+    i, j = _check_order("i", i), _check_order("j", j)
+    m = _moments("m", m, i + j + 1)
+    A, B, C = inverse_depth_plane_abc("abc", abc)
+    def g(p: int, q: int) -> float:
+        return _get(m, p, q)
+
+    k = (i + j) if discrete else (i + j + 3)
+    own = 0.0 if discrete else 1.0
+    mij = g(i, j)
+    return np.array([
+        -i * (A * mij + B * g(i - 1, j + 1) + C * g(i - 1, j)) - own * A * mij,
+        -j * (A * g(i + 1, j - 1) + B * mij + C * g(i, j - 1)) - own * B * mij,
+        k * (A * g(i + 1, j) + B * g(i, j + 1) + C * mij) - own * C * mij,
+        k * g(i, j + 1) + j * g(i, j - 1),
+        -k * g(i + 1, j) - i * g(i - 1, j),
+        i * g(i - 1, j + 1) - j * g(i + 1, j - 1),
+    ])
+
+
+def area_interaction(m: np.ndarray, abc: np.ndarray, discrete: bool = False) -> np.ndarray:
+    """(6,) interaction row of the area ``a = m00``.
+
+    Dense: ``[-a A, -a B, a (3/Zg - C), 3 a yg, -3 a xg, 0]`` with ``1/Zg = A xg + B yg + C``. Discrete: zero (the
+    number of points does not change).
+    """
+    m = _moments("m", m, 1)
+    if discrete:
+        inverse_depth_plane_abc("abc", abc)
+        return np.zeros(6)
+    A, B, C = inverse_depth_plane_abc("abc", abc)
+    a = m[0, 0]
+    xg, yg = m[1, 0] / a, m[0, 1] / a
+    izg = A * xg + B * yg + C
+    return np.array([-a * A, -a * B, a * (3.0 * izg - C), 3.0 * a * yg, -3.0 * a * xg, 0.0])
+
+
+def centroid_interaction(m: np.ndarray, abc: np.ndarray, discrete: bool = False) -> np.ndarray:
+    """(2, 6) interaction matrix of the centroid (xg, yg); needs moments up to order 2.
+
+    With ``n_ij = mu_ij / a``, ``eps1 = 4 (A n20 + B n11)``, ``eps2 = 4 (A n11 + B n02)`` and
+    ``1/Zg = A xg + B yg + C``::
+
+        L_xg = [-1/Zg, 0, xg/Zg + eps1, xg yg + 4 n11, -(1 + xg^2 + 4 n20), yg]
+        L_yg = [0, -1/Zg, yg/Zg + eps2, 1 + yg^2 + 4 n02, -xg yg - 4 n11, -xg]
+
+    For discrete moments every factor 4 becomes 1.
+    """
+    m = _moments("m", m, 2)
+    A, B, C = inverse_depth_plane_abc("abc", abc)
+    mu = centered_moments(m)
+    a = m[0, 0]
+    xg, yg = m[1, 0] / a, m[0, 1] / a
+    n20, n11, n02 = mu[2, 0] / a, mu[1, 1] / a, mu[0, 2] / a
+    f = 1.0 if discrete else 4.0
+    izg = A * xg + B * yg + C
+    e1 = f * (A * n20 + B * n11)
+    e2 = f * (A * n11 + B * n02)
+    return np.array([
+        [-izg, 0.0, xg * izg + e1, xg * yg + f * n11, -(1.0 + xg * xg + f * n20), yg],
+        [0.0, -izg, yg * izg + e2, 1.0 + yg * yg + f * n02, -xg * yg - f * n11, -xg],
+    ])
+
+
+def _centered_row(mu: np.ndarray, a: float, xg: float, yg: float, i: int, j: int, abc: np.ndarray,
+                  discrete: bool) -> np.ndarray:
+    A, B, C = abc
+    def g(p: int, q: int) -> float:
+        return _get(mu, p, q)
+
+    n20, n11, n02 = mu[2, 0] / a, mu[1, 1] / a, mu[0, 2] / a
+    o1, o2, o3, f = (0, 0, 0, 1.0) if discrete else (1, 2, 3, 4.0)
+    muij = g(i, j)
+    vx = -(i + o1) * A * muij - i * B * g(i - 1, j + 1)
+    vy = -j * A * g(i + 1, j - 1) - (j + o1) * B * muij
+    wx = ((i + j + o3) * g(i, j + 1) + (i + 2 * j + o3) * yg * muij + i * xg * g(i - 1, j + 1)
+          - f * i * n11 * g(i - 1, j) - f * j * n02 * g(i, j - 1))
+    wy = (-(i + j + o3) * g(i + 1, j) - (2 * i + j + o3) * xg * muij - j * yg * g(i + 1, j - 1)
+          + f * i * n20 * g(i - 1, j) + f * j * n11 * g(i, j - 1))
+    vz = -A * wy + B * wx + (i + j + o2) * C * muij
+    wz = i * g(i - 1, j + 1) - j * g(i + 1, j - 1)
+    return np.array([vx, vy, vz, wx, wy, wz])
+
+
+def centered_moment_interaction(m: np.ndarray, i: int, j: int, abc: np.ndarray, discrete: bool = False) -> np.ndarray:
+    """(6,) interaction row of the centred moment ``mu_ij``; needs the moments up to order ``max(i + j + 1, 2)``.
+
+    Dense (Chaumette 2004, ViSP ``vpFeatureMomentCentered``), with ``n_ij = mu_ij / a``::
+
+        mu_vx = -(i+1) A mu_ij - i B mu_{i-1,j+1}
+        mu_vy = -j A mu_{i+1,j-1} - (j+1) B mu_ij
+        mu_wx = (i+j+3) mu_{i,j+1} + (i+2j+3) yg mu_ij + i xg mu_{i-1,j+1} - 4 i n11 mu_{i-1,j} - 4 j n02 mu_{i,j-1}
+        mu_wy = -(i+j+3) mu_{i+1,j} - (2i+j+3) xg mu_ij - j yg mu_{i+1,j-1} + 4 i n20 mu_{i-1,j} + 4 j n11 mu_{i,j-1}
+        mu_vz = -A mu_wy + B mu_wx + (i+j+2) C mu_ij
+        mu_wz = i mu_{i-1,j+1} - j mu_{i+1,j-1}
+
+    Discrete: the offsets +1, +2, +3 are dropped and the factors 4 become 1.
+    """
+    i, j = _check_order("i", i), _check_order("j", j)
+    m = _moments("m", m, max(i + j + 1, 2))
+    abc = inverse_depth_plane_abc("abc", abc)
+    mu = centered_moments(m)
+    a = m[0, 0]
+    return _centered_row(mu, a, m[1, 0] / a, m[0, 1] / a, i, j, abc, discrete)
+
+
+def orientation_interaction(m: np.ndarray, abc: np.ndarray, discrete: bool = False) -> np.ndarray:
+    """(6,) interaction row of the orientation ``alpha``; needs the moments up to order 3.
+
+    ``L_alpha = ((mu20 - mu02) L_mu11 - mu11 (L_mu20 - L_mu02)) / ((mu20 - mu02)^2 + 4 mu11^2)``.
+
+    Raises:
+        ValueError: the second-order moments are isotropic (``mu20 = mu02``, ``mu11 = 0``): alpha is undefined.
+    """
+    m = _moments("m", m, 3)
+    abc = inverse_depth_plane_abc("abc", abc)
+    mu = centered_moments(m)
+    a = m[0, 0]
+    xg, yg = m[1, 0] / a, m[0, 1] / a
+    dmu = mu[2, 0] - mu[0, 2]
+    d = dmu * dmu + 4.0 * mu[1, 1] ** 2
+    if d <= 1e-24 * (mu[2, 0] + mu[0, 2]) ** 2:
+        raise ValueError("m must describe an anisotropic object: mu20 = mu02 and mu11 = 0 leave alpha undefined")
+    L20, L11, L02 = (_centered_row(mu, a, xg, yg, p, q, abc, discrete) for p, q in ((2, 0), (1, 1), (0, 2)))
+    return (dmu * L11 - mu[1, 1] * (L20 - L02)) / d
