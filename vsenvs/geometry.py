@@ -95,13 +95,21 @@ def exp_so3(w: np.ndarray) -> np.ndarray:
         (3, 3) rotation matrix.
     """
     w = as_array("w", w, (3,))
-    theta2 = float(w @ w)
+    a, b, _ = _rodrigues_coefficients(float(w @ w))
     W = skew(w)
-    if theta2 < 1e-12:
-        # Second-order Taylor expansion; exact to machine precision at this size.
-        return np.eye(3) + W + 0.5 * (W @ W)
+    return np.eye(3) + a * W + b * (W @ W)
+
+
+def _rodrigues_coefficients(theta2: float) -> tuple[float, float, float]:
+    """sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3 for t^2 = theta2, by Taylor series below 0.01 rad (where the
+    closed forms lose digits to cancellation)."""
+    if theta2 < 1e-4:
+        t4 = theta2 * theta2
+        return (1.0 - theta2 / 6.0 + t4 / 120.0, 0.5 - theta2 / 24.0 + t4 / 720.0,
+                1.0 / 6.0 - theta2 / 120.0 + t4 / 5040.0)
     theta = np.sqrt(theta2)
-    return np.eye(3) + (np.sin(theta) / theta) * W + ((1.0 - np.cos(theta)) / theta2) * (W @ W)
+    return (float(np.sin(theta) / theta), float((1.0 - np.cos(theta)) / theta2),
+            float((theta - np.sin(theta)) / (theta2 * theta)))
 
 
 def axis_angle(R: np.ndarray) -> tuple[float, np.ndarray]:
@@ -158,12 +166,9 @@ def theta_u(R: np.ndarray) -> np.ndarray:
 
 def _left_jacobian_so3(w: np.ndarray) -> np.ndarray:
     """V(w) such that the translation of ``exp_se3((v, w))`` is ``V(w) @ v``."""
-    theta2 = float(w @ w)
+    _, b, c = _rodrigues_coefficients(float(w @ w))
     W = skew(w)
-    if theta2 < 1e-12:
-        return np.eye(3) + 0.5 * W + (W @ W) / 6.0
-    theta = np.sqrt(theta2)
-    return np.eye(3) + ((1.0 - np.cos(theta)) / theta2) * W + ((theta - np.sin(theta)) / (theta2 * theta)) * (W @ W)
+    return np.eye(3) + b * W + c * (W @ W)
 
 
 def exp_se3(u: np.ndarray) -> np.ndarray:

@@ -1,0 +1,566 @@
+"""The PyBullet gateway: the only module of vsenvs that talks to the simulator.
+
+A :class:`Simulation` owns two DIRECT clients:
+
+* the **physics client** holds the robot (and a visual-only ground for the external view); robots drive it
+  through the short gateway methods below (joint states, link poses, Jacobians, motors, stepping);
+* the **render client** holds the targets only. The eye-in-hand camera image (:meth:`Simulation.render`) is
+  rasterised there by TinyRenderer, so the arm's meshes never appear in it and never cost render time.
+
+Every call passes ``physicsClientId``, so several simulations in one process do not interfere. Bodies and targets
+are addressed by name. Targets are rebuilt at each episode: :meth:`Simulation.clear_targets` resets the render
+client entirely, which also frees the visual shapes (removing bodies one by one would keep their shapes).
+
+Rendering cost (TinyRenderer follows the triangles in the scene, hence the separate render client): see
+:meth:`Simulation.render`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from vsenvs._checks import as_array, check_nonnegative, check_positive
+from vsenvs.camera import PinholeCamera
+from vsenvs.geometry import check_pose
+from vsenvs.sim.targets import (
+    CylinderTarget,
+    PlaneTarget,
+    PointsTarget,
+    SphereTarget,
+    Target,
+    triangulate_polygon,
+)
+
+__all__ = ["Simulation", "look_at", "quaternion_to_matrix", "matrix_to_quaternion"]
+
+DEFAULT_RENDER_NEAR = 0.01
+DEFAULT_RENDER_FAR = 10.0
+GROUND_TOP_Z = -0.005
+_EXTERNAL_EYE = (1.25, 0.95, 0.85)
+_EXTERNAL_TARGET = (0.3, 0.0, 0.25)
+
+
+def quaternion_to_matrix(quat: Sequence[float]) -> np.ndarray:
+    """(3, 3) rotation matrix of a unit quaternion given as (x, y, z, w) (PyBullet's order)."""
+    x, y, z, w = (float(c) for c in quat)
+    n = x * x + y * y + z * z + w * w
+    s = 2.0 / n if n > 0.0 else 0.0
+    return np.array([
+        [1.0 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+        [s * (x * y + z * w), 1.0 - s * (x * x + z * z), s * (y * z - x * w)],
+        [s * (x * z - y * w), s * (y * z + x * w), 1.0 - s * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w) (PyBullet's order) of a (3, 3) rotation matrix, with w >= 0."""
+    R = np.asarray(R, dtype=np.float64)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (((R[2, 1] - R[1, 2]) / s), ((R[0, 2] - R[2, 0]) / s), ((R[1, 0] - R[0, 1]) / s), 0.25 * s)
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = (0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s)
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = ((R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = ((R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s)
+    qa = np.array(q, dtype=np.float64)
+    qa /= np.linalg.norm(qa)
+    if qa[3] < 0.0:
+        qa = -qa
+    return (float(qa[0]), float(qa[1]), float(qa[2]), float(qa[3]))
+
+
+def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """Camera pose wMc at ``eye`` looking at ``target`` (camera frame: z forward, x right, y down).
+
+    Args:
+        eye: (3,) camera position in the world, m.
+        target: (3,) point the optical axis passes through, m.
+        up: (3,) world direction that appears upwards in the image (must not be parallel to the optical axis).
+
+    Returns:
+        (4, 4) pose of the camera in the world frame.
+    """
+    e = as_array("eye", eye, (3,))
+    t = as_array("target", target, (3,))
+    u = as_array("up", up, (3,))
+    f = t - e
+    if np.linalg.norm(f) < 1e-9:
+        raise ValueError("target must differ from eye")
+    z = f / np.linalg.norm(f)
+    x = np.cross(z, u)
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError(f"up must not be parallel to the viewing direction, got up={u.tolist()}")
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    M = np.eye(4)
+    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = x, y, z, e
+    return M
+
+
+def _pose_parts(wMo: np.ndarray) -> tuple[list[float], tuple[float, float, float, float]]:
+    return wMo[:3, 3].tolist(), matrix_to_quaternion(wMo[:3, :3])
+
+
+class Simulation:
+    """Two PyBullet DIRECT clients (physics + target rendering) behind one small API.
+
+    Args:
+        timestep: physics time step in seconds used by :meth:`step` (robots in dynamic mode may change it).
+        gravity: (3,) gravity in the world frame, m/s^2.
+        render_near, render_far: clipping planes (m) of the eye-in-hand render; depth beyond ``render_far``
+            (background) reads ``render_far``.
+        ambient, diffuse: lighting of the eye-in-hand render. The default (1, 0) is flat: every target pixel has
+            exactly its RGBA colour, which makes colour thresholds exact and renders bit-reproducible. With
+            ``diffuse > 0`` the light comes from the camera (a headlight), shading curved surfaces.
+        ground: add a visual-only grey ground (top face at z = -5 mm) to the physics client, seen only by
+            :meth:`render_external`.
+
+    The object is a context manager; :meth:`close` is idempotent and also runs on garbage collection.
+    """
+
+    def __init__(self, timestep: float = 1.0 / 240.0, gravity: Sequence[float] = (0.0, 0.0, -9.81),
+                 render_near: float = DEFAULT_RENDER_NEAR, render_far: float = DEFAULT_RENDER_FAR,
+                 ambient: float = 1.0, diffuse: float = 0.0, ground: bool = True) -> None:
+        self._closed = True
+        timestep = check_positive("timestep", timestep)
+        g = as_array("gravity", gravity, (3,))
+        self.render_near = check_positive("render_near", render_near)
+        self.render_far = check_positive("render_far", render_far)
+        if self.render_far <= self.render_near:
+            raise ValueError(f"render_far must be greater than render_near ({render_near}), got {render_far}")
+        self.ambient = check_nonnegative("ambient", ambient)
+        self.diffuse = check_nonnegative("diffuse", diffuse)
+        if self.ambient + self.diffuse <= 0.0:
+            raise ValueError("ambient + diffuse must be > 0, or every target renders black")
+        self._physics = p.connect(p.DIRECT)
+        try:
+            self._render = p.connect(p.DIRECT)
+        except p.error:
+            p.disconnect(physicsClientId=self._physics)
+            raise
+        self._closed = False
+        self._bodies: dict[str, int] = {}
+        self._targets: dict[str, Target] = {}
+        self._target_bodies: dict[str, list[int]] = {}
+        self._shape_cache: dict[tuple, int] = {}
+        self._snapshots: dict[int, int] = {}
+        self._projection_cache: dict[PinholeCamera, list[float]] = {}
+        self._timestep = timestep
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self._physics)
+        p.setGravity(float(g[0]), float(g[1]), float(g[2]), physicsClientId=self._physics)
+        p.setTimeStep(timestep, physicsClientId=self._physics)
+        if ground:
+            with self._loading(self._physics):
+                vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[1.5, 1.5, 0.005], rgbaColor=[0.8, 0.8, 0.78, 1.0],
+                                         physicsClientId=self._physics)
+                self._bodies["ground"] = p.createMultiBody(0.0, -1, vs, basePosition=[0.0, 0.0, GROUND_TOP_Z - 0.005],
+                                                           physicsClientId=self._physics)
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Disconnect both clients. Safe to call more than once."""
+        if getattr(self, "_closed", True):
+            return
+        self._closed = True
+        for cid in (self._physics, self._render):
+            with contextlib.suppress(Exception):
+                p.disconnect(physicsClientId=cid)
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` has run."""
+        return self._closed
+
+    @property
+    def physics_client(self) -> int:
+        """PyBullet client id of the physics client (robot)."""
+        self._check_open()
+        return self._physics
+
+    @property
+    def render_client(self) -> int:
+        """PyBullet client id of the render-only client (targets)."""
+        self._check_open()
+        return self._render
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this Simulation is closed; create a new one")
+
+    @contextlib.contextmanager
+    def _loading(self, client: int) -> Iterator[None]:
+        """Scene building with the visualiser's rendering switched off (PyBullet's recommended loading mode)."""
+        p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 0, physicsClientId=client)
+        try:
+            yield
+        finally:
+            p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=client)
+
+    # ------------------------------------------------------------------ physics bodies
+    def load_urdf(self, name: str, file_name: str, base_position: Sequence[float] = (0.0, 0.0, 0.0),
+                  base_orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0), fixed_base: bool = True) -> int:
+        """Load a URDF (path relative to ``pybullet_data`` or absolute) into the physics client under ``name``.
+
+        Args:
+            name: key of the body; must be new.
+            file_name: URDF file.
+            base_position: (3,) base position, m.
+            base_orientation: (4,) base quaternion (x, y, z, w).
+            fixed_base: fix the base to the world.
+
+        Returns:
+            The PyBullet body id.
+        """
+        self._check_open()
+        if not isinstance(name, str) or not name or name in self._bodies:
+            raise ValueError(f"name must be a new non-empty body name, got {name!r} (existing: {sorted(self._bodies)})")
+        pos = as_array("base_position", base_position, (3,))
+        quat = as_array("base_orientation", base_orientation, (4,))
+        with self._loading(self._physics):
+            body = p.loadURDF(file_name, basePosition=pos.tolist(), baseOrientation=quat.tolist(),
+                              useFixedBase=bool(fixed_base), physicsClientId=self._physics)
+        self._bodies[name] = body
+        return body
+
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        """Names of the bodies of the physics client, in loading order."""
+        return tuple(self._bodies)
+
+    def body_id(self, name: str) -> int:
+        """PyBullet id of the physics body ``name``."""
+        self._check_open()
+        if name not in self._bodies:
+            raise ValueError(f"no body named {name!r}; bodies: {sorted(self._bodies)}")
+        return self._bodies[name]
+
+    def num_joints(self, name: str) -> int:
+        """Number of joints (of every type) of body ``name``."""
+        return p.getNumJoints(self.body_id(name), physicsClientId=self._physics)
+
+    def joint_info(self, name: str, joint: int) -> dict[str, object]:
+        """Name, type, limits (rad or m), velocity limit and child link name of one joint."""
+        info = p.getJointInfo(self.body_id(name), int(joint), physicsClientId=self._physics)
+        return {"name": info[1].decode(), "type": info[2], "lower": info[8], "upper": info[9],
+                "max_force": info[10], "max_velocity": info[11], "link_name": info[12].decode()}
+
+    def set_joint_positions(self, name: str, joints: Sequence[int], positions: np.ndarray) -> None:
+        """Set joint positions exactly (zero velocities), without stepping the physics."""
+        p.resetJointStatesMultiDof(self.body_id(name), list(joints), [[float(q)] for q in positions],
+                                   targetVelocities=[[0.0]] * len(joints), physicsClientId=self._physics)
+
+    def joint_states(self, name: str, joints: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities of ``joints``: two (n,) arrays (rad, rad/s)."""
+        states = p.getJointStates(self.body_id(name), list(joints), physicsClientId=self._physics)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def link_pose(self, name: str, link: int) -> np.ndarray:
+        """(4, 4) world pose of the URDF frame of ``link`` (forward kinematics recomputed from the joints).
+
+        PyBullet stores link poses in single precision: entries are exact to about 3e-8 (m, or rad).
+        """
+        s = p.getLinkState(self.body_id(name), int(link), computeForwardKinematics=1, physicsClientId=self._physics)
+        M = np.eye(4)
+        M[:3, :3] = quaternion_to_matrix(s[5])
+        M[:3, 3] = s[4]
+        return M
+
+    def jacobian(self, name: str, link: int, link_position: Sequence[float], q_all: Sequence[float]) -> np.ndarray:
+        """Geometric Jacobian of a point of ``link`` in the world frame, at joint positions ``q_all``.
+
+        Args:
+            name: body name.
+            link: link index.
+            link_position: (3,) the point in the URDF frame of ``link``, m (PyBullet's documentation says the
+                centre-of-mass frame, but the point is taken in link-frame coordinates: tested by finite
+                differences in tests/sim).
+            q_all: positions of all the body's movable joints (ndof,).
+
+        Returns:
+            (6, ndof): rows (linear velocity of the point, angular velocity), world frame.
+        """
+        z = [0.0] * len(q_all)
+        lin, ang = p.calculateJacobian(self.body_id(name), int(link), list(link_position), list(q_all), z, z,
+                                       physicsClientId=self._physics)
+        return np.vstack([np.asarray(lin), np.asarray(ang)])
+
+    def set_joint_velocity_motors(self, name: str, joints: Sequence[int], velocities: np.ndarray,
+                                  forces: Sequence[float]) -> None:
+        """Drive ``joints`` with velocity motors (PyBullet VELOCITY_CONTROL) of target ``velocities`` (rad/s)."""
+        p.setJointMotorControlArray(self.body_id(name), list(joints), p.VELOCITY_CONTROL,
+                                    targetVelocities=[float(v) for v in velocities], forces=list(forces),
+                                    physicsClientId=self._physics)
+
+    @property
+    def timestep(self) -> float:
+        """Physics time step, s."""
+        return self._timestep
+
+    def set_timestep(self, timestep: float) -> None:
+        """Change the physics time step (s)."""
+        timestep = check_positive("timestep", timestep)
+        if timestep != self._timestep:
+            self._check_open()
+            p.setTimeStep(timestep, physicsClientId=self._physics)
+            self._timestep = timestep
+
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` time steps."""
+        self._check_open()
+        for _ in range(int(n)):
+            p.stepSimulation(physicsClientId=self._physics)
+
+    def save_state(self) -> int:
+        """Snapshot of the physics client (in memory); returns its id for :meth:`restore_state`."""
+        self._check_open()
+        state = p.saveState(physicsClientId=self._physics)
+        self._snapshots[state] = len(self._bodies)
+        return state
+
+    def restore_state(self, state_id: int) -> None:
+        """Restore a snapshot taken by :meth:`save_state` (positions, velocities, contacts, solver warm start).
+
+        Raises ValueError if bodies were loaded after the snapshot (PyBullet cannot restore a different scene).
+        """
+        self._check_open()
+        if self._snapshots.get(state_id) != len(self._bodies):
+            raise ValueError(f"state_id {state_id!r} is not a snapshot of the current scene "
+                             f"(bodies: {list(self._bodies)})")
+        p.restoreState(stateId=int(state_id), physicsClientId=self._physics)
+
+    # ------------------------------------------------------------------ targets (render client)
+    def _new_target(self, record: Target, bodies: list[int]) -> None:
+        self._targets[record.name] = record
+        self._target_bodies[record.name] = bodies
+
+    def _check_new_target(self, name: str) -> None:
+        self._check_open()
+        if name in self._targets:
+            raise ValueError(f"a target named {name!r} already exists; remove it first")
+
+    def _visual(self, key: tuple, **kwargs: object) -> int:
+        """Visual shape in the render client, shared between bodies of identical geometry and colour."""
+        if key not in self._shape_cache:
+            self._shape_cache[key] = p.createVisualShape(physicsClientId=self._render, **kwargs)
+        return self._shape_cache[key]
+
+    def _bodies_at(self, shape: int, positions: np.ndarray,
+                   orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> list[int]:
+        ids = p.createMultiBody(0.0, -1, shape, baseOrientation=list(orientation),
+                                batchPositions=[list(map(float, q)) for q in positions], physicsClientId=self._render)
+        return list(ids) if isinstance(ids, (tuple, list)) else [int(ids)]
+
+    def _sphere_shape(self, radius: float, rgba: tuple) -> int:
+        return self._visual(("sphere", radius, rgba), shapeType=p.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba))
+
+    def add_points(self, name: str, wP: np.ndarray, radius: float = 0.01,
+                   rgba: Sequence[float] = (1.0, 0.0, 0.0, 1.0)) -> PointsTarget:
+        """Point markers: one sphere of ``radius`` (m) centred on each of the (N, 3) world points ``wP``."""
+        self._check_new_target(name)
+        rec = PointsTarget.build(name, wP, radius, rgba)
+        with self._loading(self._render):
+            bodies = self._bodies_at(self._sphere_shape(rec.radius, rec.rgba), rec.points)
+        self._new_target(rec, bodies)
+        return rec
+
+    def add_sphere(self, name: str, center: np.ndarray, radius: float,
+                   rgba: Sequence[float] = (0.1, 0.3, 0.9, 1.0)) -> SphereTarget:
+        """A sphere of ``radius`` (m) centred at the (3,) world point ``center``."""
+        self._check_new_target(name)
+        rec = SphereTarget.build(name, center, radius, rgba)
+        with self._loading(self._render):
+            bodies = self._bodies_at(self._sphere_shape(rec.radius, rec.rgba), rec.center[None, :])
+        self._new_target(rec, bodies)
+        return rec
+
+    def add_cylinder(self, name: str, center: np.ndarray, axis: np.ndarray, radius: float, length: float,
+                     rgba: Sequence[float] = (0.1, 0.6, 0.2, 1.0)) -> CylinderTarget:
+        """A closed cylinder of ``radius`` and ``length`` (m) whose axis passes through ``center`` along ``axis``."""
+        self._check_new_target(name)
+        rec = CylinderTarget.build(name, center, axis, radius, length, rgba)
+        with self._loading(self._render):
+            shape = self._visual(("cylinder", rec.radius, rec.length, rec.rgba), shapeType=p.GEOM_CYLINDER,
+                                 radius=rec.radius, length=rec.length, rgbaColor=list(rec.rgba))
+            bodies = self._bodies_at(shape, rec.center[None, :], matrix_to_quaternion(rec.wRo))
+        self._new_target(rec, bodies)
+        return rec
+
+    def add_plane(self, name: str, wMo: np.ndarray, size: Sequence[float] = (0.3, 0.2),
+                  polygon: np.ndarray | None = None, points: np.ndarray | None = None,
+                  rgba: Sequence[float] = (0.85, 0.85, 0.85, 1.0),
+                  shape_rgba: Sequence[float] = (0.1, 0.1, 0.1, 1.0), point_radius: float = 0.008,
+                  point_rgba: Sequence[float] = (1.0, 0.0, 0.0, 1.0)) -> PlaneTarget:
+        """A planar target in the z = 0 plane of frame o (pose ``wMo``), seen from its +z_o side.
+
+        Args:
+            name: key of the target.
+            wMo: (4, 4) pose of the target frame in the world.
+            size: (2,) plate extent along x_o, y_o (m), centred on the o origin.
+            polygon: (M, 2) simple polygon in o-frame metres, drawn as a flat dark mesh exactly in z_o = 0.
+            points: (K, 2) points in o-frame metres, drawn as flat discs centred on the plane.
+            rgba, shape_rgba, point_rgba: colours of the plate, the polygon and the discs.
+            point_radius: disc radius, m.
+
+        See :class:`~vsenvs.sim.targets.PlaneTarget` for the exact layers.
+        """
+        self._check_new_target(name)
+        rec = PlaneTarget.build(name, wMo, size, polygon, points, rgba, shape_rgba, point_rgba, point_radius)
+        M = rec.wMo
+        pos, quat = _pose_parts(M)
+        bodies: list[int] = []
+        with self._loading(self._render):
+            half = [0.5 * float(rec.size[0]), 0.5 * float(rec.size[1]), 0.5 * PlaneTarget.PLATE_THICKNESS]
+            plate = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(rec.rgba),
+                                        physicsClientId=self._render)
+            plate_centre = M[:3, 3] - (PlaneTarget.PLATE_GAP + half[2]) * M[:3, 2]
+            bodies += self._bodies_at(plate, plate_centre[None, :], quat)
+            if rec.polygon is not None:
+                bodies += self._polygon_body(rec.polygon, rec.shape_rgba, pos, quat)
+            if rec.points is not None:
+                disc = self._visual(("disc", rec.point_radius, rec.point_rgba), shapeType=p.GEOM_CYLINDER,
+                                    radius=rec.point_radius, length=PlaneTarget.DISC_THICKNESS,
+                                    rgbaColor=list(rec.point_rgba))
+                bodies += self._bodies_at(disc, rec.world_points, quat)
+        self._new_target(rec, bodies)
+        return rec
+
+    def _polygon_body(self, polygon: np.ndarray, rgba: tuple, pos: list[float], quat: Sequence[float]) -> list[int]:
+        """A two-sided flat mesh of the polygon in the z = 0 plane of the body frame."""
+        tris = triangulate_polygon(polygon)
+        m = len(polygon)
+        top = np.column_stack([polygon, np.zeros(m)])
+        vertices = np.vstack([top, top]).tolist()
+        normals = [[0.0, 0.0, 1.0]] * m + [[0.0, 0.0, -1.0]] * m
+        indices = np.concatenate([tris.reshape(-1), (tris[:, ::-1] + m).reshape(-1)]).tolist()
+        shape = p.createVisualShape(p.GEOM_MESH, vertices=vertices, indices=indices, normals=normals,
+                                    rgbaColor=list(rgba), physicsClientId=self._render)
+        return self._bodies_at(shape, np.array([pos]), quat)
+
+    def target(self, name: str) -> Target:
+        """The geometry record given at the creation of target ``name``."""
+        if name not in self._targets:
+            raise ValueError(f"no target named {name!r}; targets: {sorted(self._targets)}")
+        return self._targets[name]
+
+    @property
+    def target_names(self) -> tuple[str, ...]:
+        """Names of the current targets, in creation order."""
+        return tuple(self._targets)
+
+    def remove(self, name: str) -> None:
+        """Remove target ``name`` (its visual shapes stay allocated until :meth:`clear_targets`)."""
+        self._check_open()
+        if name not in self._targets:
+            raise ValueError(f"no target named {name!r}; targets: {sorted(self._targets)}")
+        for body in self._target_bodies.pop(name):
+            p.removeBody(body, physicsClientId=self._render)
+        del self._targets[name]
+
+    def clear_targets(self) -> None:
+        """Remove every target and free their shapes (resets the render client)."""
+        self._check_open()
+        p.resetSimulation(physicsClientId=self._render)
+        self._targets.clear()
+        self._target_bodies.clear()
+        self._shape_cache.clear()
+
+    # ------------------------------------------------------------------ rendering
+    def _projection(self, camera: PinholeCamera) -> list[float]:
+        if camera not in self._projection_cache:
+            if len(self._projection_cache) > 64:
+                self._projection_cache.clear()
+            self._projection_cache[camera] = camera.pybullet_projection_matrix(self.render_near, self.render_far)
+        return self._projection_cache[camera]
+
+    def _raw_render(self, client: int, camera: PinholeCamera, wMc: np.ndarray, ambient: float, diffuse: float,
+                    segmentation: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        W, H = camera.width, camera.height
+        view = camera.pybullet_view_matrix(wMc)
+        light = (-wMc[:3, 2]).tolist()
+        flags = 0 if segmentation else p.ER_NO_SEGMENTATION_MASK
+        _, _, rgba, depth, seg = p.getCameraImage(
+            W, H, view, self._projection(camera), lightDirection=light, shadow=0, lightAmbientCoeff=ambient,
+            lightDiffuseCoeff=diffuse, lightSpecularCoeff=0.0, renderer=p.ER_TINY_RENDERER, flags=flags,
+            physicsClientId=client)
+        rgb = np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(H, W, 4)[:, :, :3])
+        d = np.asarray(depth, dtype=np.float64).reshape(H, W)
+        s = np.asarray(seg).reshape(H, W) if segmentation else None
+        return rgb, d, s
+
+    def render(self, camera: PinholeCamera, wMc: np.ndarray,
+               depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Eye-in-hand image of the targets seen by ``camera`` at pose ``wMc`` (TinyRenderer, render client).
+
+        Only the targets are rasterised (never the arm), on a white background, without shadows. The matrices
+        are ``camera.pybullet_view_matrix(wMc)`` and ``camera.pybullet_projection_matrix(near, far)``, so the
+        image agrees with ``camera.project`` (measured to about 0.3 px on small spheres).
+
+        Cost (median on 2 cores, four point markers): 0.26 ms at 84 x 84, 1.8 ms at 320 x 240, 6.7 ms at
+        640 x 480; depth adds little. TinyRenderer's cost grows with pixels and with the triangles in the
+        client, which is why the arm lives in the other client. Rebuilding targets costs more than rendering
+        them: ``clear_targets`` plus four markers is about 2.6 ms.
+
+        Args:
+            camera: intrinsics and image size.
+            wMc: (4, 4) camera pose in the world (camera frame: z forward, x right, y down).
+            depth: also return the metric depth.
+
+        Returns:
+            rgb (H, W, 3) uint8, or ``(rgb, depth_m)`` with depth_m (H, W) float64: the depth Z along the optical
+            axis in metres; background pixels read ``render_far``.
+        """
+        self._check_open()
+        if not isinstance(camera, PinholeCamera):
+            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+        wMc = check_pose("wMc", wMc)
+        rgb, d, _ = self._raw_render(self._render, camera, wMc, self.ambient, self.diffuse, segmentation=False)
+        if not depth:
+            return rgb
+        Z = np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
+        return rgb, Z
+
+    def render_external(self, width: int = 640, height: int = 480, wMc_view: np.ndarray | None = None,
+                        fov_y_deg: float = 45.0) -> np.ndarray:
+        """A view of the arm and the targets from an external camera, for ``render_mode="rgb_array"``.
+
+        The physics client (arm, ground) and the render client (targets) are rendered from the same camera and
+        merged by depth, with headlight shading. Costs about 37 ms at 320 x 240 and 90 ms at 640 x 480 (the
+        arm's meshes are large).
+
+        Args:
+            width, height: image size, pixels.
+            wMc_view: (4, 4) pose of the viewing camera; default ``look_at((1.25, 0.95, 0.85), (0.3, 0, 0.25))``.
+            fov_y_deg: vertical field of view of the viewing camera, degrees.
+
+        Returns:
+            (height, width, 3) uint8 image.
+        """
+        self._check_open()
+        camera = PinholeCamera.from_fov(width, height, fov_y_deg)
+        M = look_at(_EXTERNAL_EYE, _EXTERNAL_TARGET) if wMc_view is None else check_pose("wMc_view", wMc_view)
+        rgb_a, d_a, seg_a = self._raw_render(self._physics, camera, M, 0.6, 0.4, segmentation=True)
+        rgb_t, d_t, seg_t = self._raw_render(self._render, camera, M, 0.6, 0.4, segmentation=True)
+        use_t = (seg_t >= 0) & ((seg_a < 0) | (d_t < d_a))
+        return np.where(use_t[:, :, None], rgb_t, rgb_a)
