@@ -51,6 +51,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_positive
 from vsenvs.geometry import check_pose, homogeneous, integrate_pose, inverse, log_se3, rotation_about
+from vsenvs.sim.panda_kinematics import PandaKinematics
 from vsenvs.sim.simulation import Simulation
 
 __all__ = [
@@ -286,6 +287,9 @@ class PandaRobot:
         # the centre of mass", but calculateJacobian takes the point in link-frame coordinates: with the hand's
         # centre of mass 4 cm along z, only this reading matches finite differences of the camera position.)
         self._cam_in_link = self._eMc[:3, 3].tolist()
+        self._kinematics = PandaKinematics(self._eMc)
+        self._visuals_stale = False
+        sim.add_pre_render_hook(self.sync_visuals)
         self._snapshot = sim.save_state()
         self._q = self._home.copy()
         self._qdot = np.zeros(7)
@@ -322,20 +326,38 @@ class PandaRobot:
         return float(np.prod(np.linalg.svd(self._J, compute_uv=False)))
 
     def _set_joints(self, q: np.ndarray) -> np.ndarray:
-        """Set the arm exactly at q and return the camera pose (forward kinematics)."""
+        """Set the arm exactly at q and return the camera pose (forward kinematics).
+
+        Kinematic mode computes it in numpy (:class:`~vsenvs.sim.panda_kinematics.PandaKinematics`, double
+        precision) and leaves PyBullet's copy of the arm to :meth:`sync_visuals`, which runs before an external
+        render; dynamic mode sets the joints in PyBullet and reads the link pose back.
+        """
+        if self.control_mode == "kinematic":
+            self._visuals_stale = True
+            return self._kinematics.camera_pose(q)
         self._sim.set_joint_positions(self._name, self._joints, q)
         return self._sim.link_pose(self._name, _PANDA_HAND_LINK) @ self._eMc
 
+    def sync_visuals(self) -> None:
+        """Put PyBullet's arm at the current joints (kinematic mode integrates them in numpy)."""
+        if self._visuals_stale:
+            self._sim.set_joint_positions(self._name, self._joints, self._q)
+            self._visuals_stale = False
+
     def _jacobian(self, q: np.ndarray, wMc: np.ndarray) -> np.ndarray:
         """Camera Jacobian ``cVe eJe`` (6, 7) at q: the camera twist (v, w) in the camera frame per unit qdot."""
+        if self.control_mode == "kinematic":
+            return self._kinematics.camera_pose_and_jacobian(q)[1]
         q_all = list(q) + [_PANDA_FINGER_OPENING] * len(_PANDA_FINGER_JOINTS)
         wJ = self._sim.jacobian(self._name, _PANDA_HAND_LINK, self._cam_in_link, q_all)[:, :7]
         cRw = wMc[:3, :3].T
         return np.vstack([cRw @ wJ[:3], cRw @ wJ[3:]])
 
     def _read_state(self) -> None:
-        if self.control_mode == "dynamic":
-            self._q, _ = self._sim.joint_states(self._name, self._joints)
+        if self.control_mode == "kinematic":
+            self._wMc, self._J = self._kinematics.camera_pose_and_jacobian(self._q)
+            return
+        self._q, _ = self._sim.joint_states(self._name, self._joints)
         self._wMc = self._sim.link_pose(self._name, _PANDA_HAND_LINK) @ self._eMc
         self._J = self._jacobian(self._q, self._wMc)
 
@@ -356,7 +378,8 @@ class PandaRobot:
         else:
             q_goal = self._home if q is None else self._check_q(q)
         self._q = q_goal.copy()
-        self._set_joints(self._q)
+        self._sim.set_joint_positions(self._name, self._joints, self._q)
+        self._visuals_stale = False
         if self.control_mode == "dynamic":
             self._sim.set_joint_velocity_motors(self._name, self._joints, np.zeros(7), _PANDA_EFFORT)
         self._qdot = np.zeros(7)
@@ -430,7 +453,7 @@ class PandaRobot:
                 self._wMc = self._set_joints(q1)
                 clipped = True
             self._q = q1
-            self._J = self._jacobian(self._q, self._wMc)
+            self._wMc, self._J = self._kinematics.camera_pose_and_jacobian(self._q)
             cut = cut or clipped
         else:
             self._dynamic_step(q0, M0, u_plan, dt)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 import pybullet as p
@@ -157,6 +157,7 @@ class Simulation:
         self._shape_cache: dict[tuple, int] = {}
         self._snapshots: dict[int, int] = {}
         self._projection_cache: dict[PinholeCamera, list[float]] = {}
+        self._pre_render_hooks: list[Callable[[], None]] = []
         self._timestep = timestep
         p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self._physics)
         p.setGravity(float(g[0]), float(g[1]), float(g[2]), physicsClientId=self._physics)
@@ -167,6 +168,11 @@ class Simulation:
                                          physicsClientId=self._physics)
                 self._bodies["ground"] = p.createMultiBody(0.0, -1, vs, basePosition=[0.0, 0.0, GROUND_TOP_Z - 0.005],
                                                            physicsClientId=self._physics)
+
+    def add_pre_render_hook(self, hook: Callable[[], None]) -> None:
+        """Call ``hook()`` before every :meth:`render_external` (a robot that integrates its joints outside
+        PyBullet puts PyBullet's copy of the arm in place there)."""
+        self._pre_render_hooks.append(hook)
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
@@ -558,6 +564,8 @@ class Simulation:
             (height, width, 3) uint8 image.
         """
         self._check_open()
+        for hook in self._pre_render_hooks:
+            hook()
         camera = PinholeCamera.from_fov(width, height, fov_y_deg)
         M = look_at(_EXTERNAL_EYE, _EXTERNAL_TARGET) if wMc_view is None else check_pose("wMc_view", wMc_view)
         rgb_a, d_a, seg_a = self._raw_render(self._physics, camera, M, 0.6, 0.4, segmentation=True)
