@@ -1,0 +1,131 @@
+"""Analytic baselines for the vsenvs environments, with the ``predict`` interface of a stable-baselines3 model.
+
+```python
+import gymnasium as gym, vsenvs
+from baselines import make_baseline, BASELINES, default_baselines
+
+env = gym.make("vsenvs/IBVSReach-v0", robot="free")
+policy = make_baseline("ibvs", env, interaction="mean", gain=0.5)       # or make_baseline("ibvs:interaction=mean", env)
+obs, info = env.reset(seed=0)
+action, _ = policy.predict(obs, info=info)
+```
+
+Baselines (name: law; environments; when it is an oracle):
+
+* ``ibvs``: ``u = -lambda L^+ e`` with L(s), L(s*) or their mean, depths estimated / true / desired / constant;
+  IBVSReach, ActiveIBVS; oracle with ``depth="true"``.
+* ``pbvs``: theta-u + translation from the true pose or ``cv2.solvePnP``; IBVSReach, ActiveIBVS; oracle with
+  ``pose="true"`` (the default).
+* ``ibvs-active``: second-order law on ``||e||`` with the observability as secondary task through the large
+  projection operator; IBVSReach, ActiveIBVS; oracle with ``depth="true"``.
+* ``active-sfm``: the active structure-from-motion law with a centring rotation; PointDepth, SphereRadius,
+  CylinderRadius, PlaneStructure; never an oracle.
+* ``constant-velocity``: the active law's initial velocity held constant, same rotation; the same environments.
+* ``vi-excitation``: sums of sinusoids keeping ``|w_dot x w_ddot|`` large; VisualInertialCalib.
+* ``random``: uniform random actions, seeded; every environment.
+
+The laws themselves are pure functions in :mod:`baselines.laws`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from baselines._base import ALL_ENVS, BaselinePolicy, family_of_id
+from baselines.active import ActiveSfMPolicy, ConstantVelocityPolicy, RandomPolicy, VIExcitationPolicy
+from baselines.servo import IBVSActivePolicy, IBVSPolicy, PBVSPolicy
+from baselines.spec import format_spec, parse_spec
+
+__all__ = [
+    "BASELINES",
+    "BaselinePolicy",
+    "make_baseline",
+    "default_baselines",
+    "parse_spec",
+    "format_spec",
+    "baseline_class",
+    "describe",
+]
+
+_CLASSES: dict[str, type[BaselinePolicy]] = {
+    cls.name: cls
+    for cls in (IBVSPolicy, PBVSPolicy, IBVSActivePolicy, ActiveSfMPolicy, ConstantVelocityPolicy,
+                VIExcitationPolicy, RandomPolicy)
+}
+
+BASELINES: tuple[str, ...] = tuple(_CLASSES)
+"""Names accepted by :func:`make_baseline`."""
+
+_DEFAULTS: dict[str, tuple[str, ...]] = {
+    "PointDepth": ("active-sfm", "constant-velocity", "random"),
+    "SphereRadius": ("active-sfm", "constant-velocity", "random"),
+    "CylinderRadius": ("active-sfm", "constant-velocity", "random"),
+    "PlaneStructure": ("active-sfm", "constant-velocity", "random"),
+    "IBVSReach": (
+        "ibvs:interaction=current,depth=estimated",
+        "ibvs:interaction=desired",
+        "ibvs:interaction=mean,depth=estimated",
+        "ibvs:interaction=current,depth=true",
+        "pbvs:pose=estimated",
+        "pbvs:pose=true",
+    ),
+    "ActiveIBVS": (
+        "ibvs:interaction=current,depth=estimated",
+        "ibvs:interaction=mean,depth=estimated",
+        "ibvs-active",
+        "ibvs:interaction=current,depth=true",
+    ),
+    "VisualInertialCalib": ("vi-excitation", "random"),
+}
+
+
+def baseline_class(name: str) -> type[BaselinePolicy]:
+    """The class registered under ``name``; ValueError listing :data:`BASELINES` otherwise."""
+    if name not in _CLASSES:
+        raise ValueError(f"unknown baseline {name!r}; available: {', '.join(BASELINES)}")
+    return _CLASSES[name]
+
+
+def describe(name: str) -> str:
+    """One line on the baseline ``name``: the first line of its class docstring."""
+    doc = (baseline_class(name).__doc__ or "").strip()
+    paragraph = " ".join(line.strip() for line in doc.split("\n\n")[0].splitlines())
+    return paragraph.split(". ")[0].rstrip(".") + "."
+
+
+def make_baseline(name: str, env: Any, **kwargs: Any) -> BaselinePolicy:
+    """Build the baseline ``name`` for ``env``.
+
+    Args:
+        name: one of :data:`BASELINES`, or a spec ``"name:key=value,..."`` (:func:`parse_spec`); keyword arguments
+            given here override the spec's.
+        env: the environment (as returned by ``gym.make``; the law reads ``env.unwrapped``).
+        **kwargs: the baseline's arguments (see each class's docstring).
+
+    Raises:
+        ValueError: an unknown name, an unknown argument, an invalid argument value, or an environment the
+            baseline does not support; the message lists what is available.
+    """
+    if not isinstance(name, str):
+        raise ValueError(f"name must be a baseline name or spec string, got {type(name).__name__}")
+    base_name, spec_kwargs = parse_spec(name)
+    cls = baseline_class(base_name)
+    merged = {**spec_kwargs, **kwargs}
+    allowed = cls.arguments()
+    unknown = sorted(set(merged) - set(allowed))
+    if unknown:
+        raise ValueError(f"baseline {base_name!r} has no argument {', '.join(map(repr, unknown))}; "
+                         f"its arguments are: {', '.join(allowed) or '(none)'}")
+    return cls(env, **merged)
+
+
+def default_baselines(env_id: str) -> list[str]:
+    """Policy specs an evaluation report runs for ``env_id`` (``"vsenvs/IBVSReach-v0"`` or ``"IBVSReach"``).
+
+    Raises:
+        ValueError: for an id that is not one of the suite's environments.
+    """
+    family = family_of_id(env_id)
+    if family not in _DEFAULTS:
+        raise ValueError(f"no baselines for the environment {env_id!r}; known environments: {', '.join(ALL_ENVS)}")
+    return list(_DEFAULTS[family])

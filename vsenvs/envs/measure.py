@@ -86,3 +86,174 @@ def blob_moments(rgb: np.ndarray, color: tuple[float, float, float]) -> dict[str
     if m["m00"] <= 0.0:
         return None
     return m
+
+
+# ---------------------------------------------------------------------- ellipses, lines and polygons in masks
+def mask_touches_border(mask: np.ndarray, margin: float) -> bool:
+    """True when a pixel of the mask lies closer than ``margin`` pixels to the image border (the blob may be cut)."""
+    k = max(int(np.ceil(margin)), 1)
+    return bool(mask[:k].any() or mask[-k:].any() or mask[:, :k].any() or mask[:, -k:].any())
+
+
+def ellipse_from_mask(mask: np.ndarray, camera: PinholeCamera, discretisation: bool = False) -> np.ndarray | None:
+    """Ellipse feature ``(xg, yg, n20, n11, n02)`` (normalized units, ``n = mu / a``) of the pixels of a mask.
+
+    ``cv2.moments`` sums over the centres of the pixels set in the mask. For a region placed at random with respect
+    to the pixel grid (and a renderer that sets the pixels whose centres it covers), that sum is an unbiased estimate
+    of the region's moments: the expected sum over lattice points of ``f`` inside a region is its integral. The
+    1/12 pixel^2 term (``discretisation=True``, added to ``mu20 / a`` and ``mu02 / a``) is the moment of the union
+    of the pixel squares instead, which is not the region: measured on 600 random ellipses of semi-axes 1.2 to 20 px,
+    the bias of ``mu20 / a`` is -0.05 to +0.02 px^2 without it and +0.03 to +0.09 px^2 with it, so it is off by
+    default.
+
+    Returns:
+        (5,) feature, or None when the mask is empty.
+    """
+    m = cv2.moments(mask, binaryImage=True)
+    a = m["m00"]
+    if a <= 0.0:
+        return None
+    c = 1.0 / 12.0 if discretisation else 0.0
+    ug, vg = m["m10"] / a, m["m01"] / a
+    fx, fy = camera.fx, camera.fy
+    return np.array([(ug - camera.cx) / fx, (vg - camera.cy) / fy, (m["mu20"] / a + c) / (fx * fx),
+                     m["mu11"] / a / (fx * fy), (m["mu02"] / a + c) / (fy * fy)])
+
+
+def mask_edge_points(mask: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """Sub-pixel boundary points (K, 2) in pixels (u, v) of a mask: the midpoints of 4-neighbour pixel pairs with one
+    pixel inside and one outside.
+
+    For a straight edge these midpoints are centred on the edge whatever its direction, while the centres of the
+    boundary pixels lie on average ``max(|cos|, |sin|)/2`` pixel inside it (half a pixel for an axis-aligned edge).
+    Points closer than ``margin`` pixels to the image border (where the image cuts the blob) are dropped.
+    """
+    inside = mask > 0
+    H, W = inside.shape
+    vh, uh = np.nonzero(inside[:, :-1] != inside[:, 1:])
+    vv, uv_ = np.nonzero(inside[:-1, :] != inside[1:, :])
+    pts = np.concatenate([np.column_stack([uh + 0.5, vh]), np.column_stack([uv_, vv + 0.5])]).astype(np.float64)
+    keep = ((pts[:, 0] >= margin) & (pts[:, 0] <= W - 1 - margin)
+            & (pts[:, 1] >= margin) & (pts[:, 1] <= H - 1 - margin))
+    return pts[keep]
+
+
+def fit_image_line(uv: np.ndarray, camera: PinholeCamera) -> tuple[float, float]:
+    """Least-squares (``cv2.fitLine``, L2) line through pixel points (K, 2), as ``(rho, theta)`` in normalized units:
+    ``x cos(theta) + y sin(theta) = rho``, theta in (-pi, pi]."""
+    xy = camera.pixel_to_normalized(np.asarray(uv, dtype=np.float64))
+    centre = xy.mean(axis=0)
+    d = cv2.fitLine((xy - centre).astype(np.float32), cv2.DIST_L2, 0, 1e-7, 1e-7).reshape(-1)
+    normal = np.array([-float(d[1]), float(d[0])])
+    normal /= np.linalg.norm(normal)
+    return float(normal @ centre), float(np.arctan2(normal[1], normal[0]))
+
+
+def line_chord(rho: float, theta: float, camera: PinholeCamera, margin: float = 0.0) -> np.ndarray | None:
+    """End points (2, 2) in pixels of the part of the normalized line ``(rho, theta)`` inside the image shrunk by
+    ``margin`` pixels, or None when the line misses it."""
+    c, s = np.cos(theta), np.sin(theta)
+    # Pixel form a_u u + a_v v = b of the line, then Liang-Barsky clipping of p0 + t d against the image box.
+    n = np.array([c / camera.fx, s / camera.fy])
+    b = rho + c * camera.cx / camera.fx + s * camera.cy / camera.fy
+    nn = float(n @ n)
+    p0 = n * (b / nn)
+    d = np.array([-n[1], n[0]]) / np.sqrt(nn)
+    lo = np.array([-0.5 + margin, -0.5 + margin])
+    hi = np.array([camera.width - 0.5 - margin, camera.height - 0.5 - margin])
+    t0, t1 = -np.inf, np.inf
+    for k in range(2):
+        if abs(d[k]) < 1e-15:
+            if p0[k] < lo[k] or p0[k] > hi[k]:
+                return None
+            continue
+        ta, tb = (lo[k] - p0[k]) / d[k], (hi[k] - p0[k]) / d[k]
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    if not t1 > t0:
+        return None
+    return np.stack([p0 + t0 * d, p0 + t1 * d])
+
+
+def intersect_lines(l1: tuple[float, float], l2: tuple[float, float]) -> np.ndarray | None:
+    """Intersection (2,) of two normalized lines ``(rho, theta)``, or None when they are parallel."""
+    A = np.array([[np.cos(l1[1]), np.sin(l1[1])], [np.cos(l2[1]), np.sin(l2[1])]])
+    if abs(np.linalg.det(A)) < 1e-12:
+        return None
+    return np.linalg.solve(A, np.array([l1[0], l2[0]]))
+
+
+def polygon_corners(mask: np.ndarray, camera: PinholeCamera, predicted_uv: np.ndarray,
+                    corner_margin: float = 3.0) -> tuple[np.ndarray, bool]:
+    """Sub-pixel corners of the one convex polygon of a mask, matched to predicted pixel positions.
+
+    The outer contour of the largest blob is simplified by ``cv2.approxPolyDP`` (tolerance 1 % of its perimeter,
+    at least 1.5 px, raised by steps of 1.5 until at most as many corners as predicted remain); each side is then
+    refined by a least-squares line through the sub-pixel edge points (:func:`mask_edge_points`) within 2.5 px of
+    the coarse side and farther than ``max(corner_margin, 15 % of the side)`` from its ends, and each corner is the
+    intersection of its two sides.
+
+    Args:
+        mask: uint8 mask of the polygon.
+        camera: the camera of the image (for the normalized line fits).
+        predicted_uv: (N, 2) predicted corner pixels, used only to assign each detected corner to a vertex.
+        corner_margin: pixels near the coarse corners left out of the side fits.
+
+    Returns:
+        ``(uv (N, 2), ok)``; ok is False when the polygon was not found with N corners, a side had too few edge
+        points, or two vertices claim the same corner (then uv is NaN).
+    """
+    N = predicted_uv.shape[0]
+    fail = np.full((N, 2), np.nan), False
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return fail
+    contour = max(contours, key=cv2.contourArea)
+    eps = max(0.01 * cv2.arcLength(contour, True), 1.5)
+    coarse = cv2.approxPolyDP(contour, eps, True)
+    for _ in range(8):
+        if coarse.shape[0] <= N:
+            break
+        eps *= 1.5
+        coarse = cv2.approxPolyDP(contour, eps, True)
+    coarse = coarse.reshape(-1, 2).astype(np.float64)
+    if coarse.shape[0] != N:
+        return fail
+    edges = mask_edge_points(mask)
+    lines = []
+    for k in range(N):
+        p, q = coarse[k], coarse[(k + 1) % N]
+        length = float(np.linalg.norm(q - p))
+        trim = max(corner_margin, 0.15 * length)
+        if length <= 2.0 * trim + 2.0:
+            return fail
+        d = (q - p) / length
+        rel = edges - p
+        along = rel @ d
+        across = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0])
+        sel = (along > trim) & (along < length - trim) & (across < 2.5)
+        if np.count_nonzero(sel) < 4:
+            return fail
+        lines.append(fit_image_line(edges[sel], camera))
+    corners = []
+    for k in range(N):
+        xy = intersect_lines(lines[k - 1], lines[k])
+        if xy is None:
+            return fail
+        corners.append(camera.normalized_to_pixel(xy))
+    corners = np.array(corners)
+    d = np.linalg.norm(predicted_uv[:, None, :] - corners[None, :, :], axis=2)
+    choice = np.argmin(d, axis=1)
+    if len(set(choice.tolist())) < N:
+        return fail
+    return corners[choice], True
+
+
+__all__ += [
+    "mask_touches_border",
+    "ellipse_from_mask",
+    "mask_edge_points",
+    "fit_image_line",
+    "line_chord",
+    "intersect_lines",
+    "polygon_corners",
+]

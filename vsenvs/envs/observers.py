@@ -42,3 +42,17 @@ def make_point_observer(kind: str, n_points: int, s0: np.ndarray, chi0: np.ndarr
 def point_chi(observer: ActiveSfMObserver | PointDepthEKF) -> np.ndarray:
     """The observer's current inverse depths (N,) in 1/m."""
     return observer.estimate
+
+#: alpha of the sphere and cylinder radius observers (s = p0/R, chi = 1/R). The error obeys exactly
+#: chi_tilde'' + 2 w_n chi_tilde' + w_n^2 chi_tilde = 0 with w_n = sqrt(alpha) sigma, sigma = |v| (sphere) or
+#: |(I - a a^T) v| (cylinder), starting at rest (s_hat(0) = s(0)): chi_tilde(t) = chi_tilde(0) (1 + w_n t) e^(-w_n t).
+#: At 0.1 m/s, w_n = 6 rad/s and the 2 % tolerance is reached from a 100 % initial error in 5.83 / w_n = 0.97 s.
+DEFAULT_SPHERE_ALPHA = 3600.0
+DEFAULT_CYLINDER_ALPHA = 3600.0
+#: alpha of the plane observer from point markers (per point chi_k = 1/Z_k): w_n = 6 rad/s at 0.1 m/s lateral.
+DEFAULT_PLANE_POINTS_ALPHA = 3600.0
+#: alpha of the plane observer from the moments of a polygon (chi = (A, B, C)). The singular values of Omega differ
+#: by two orders of magnitude: for the PlaneStructure pentagon at 0.7 m and 0.1 m/s, ~0.08 on C but ~1e-3 on the tilt
+#: (A, B), whose modes then have w_n = sqrt(alpha) sigma ~ 1.7 rad/s; a larger alpha speeds them up but amplifies the
+#: pixel noise (measured: 0.5 px of noise leaves a 2-13 % plane error with alpha = 3e6, 3-13 % with 1e7).
+DEFAULT_PLANE_MOMENTS_ALPHA = 3.0e6

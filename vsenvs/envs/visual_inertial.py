@@ -34,8 +34,7 @@ ROTATION_SCALE_DEG = 5.0
 
 
 class VisualInertialCalibEnv(VisualServoEnv):
-    """Excite a camera + IMU rig so that the gyro bias, the accelerometer bias and the camera-to-IMU rotation are
-    estimated.
+    """Excite a camera + IMU rig so that its IMU biases and camera-to-IMU rotation are estimated.
 
     ## Description
 

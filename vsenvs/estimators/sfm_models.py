@@ -420,9 +420,11 @@ class PerspectivePointsModel(SfMModel):
         if H_fixed is not None:
             return super()._observer_rhs(s, u, s_hat, chi, gains, H_fixed)
         # Block-diagonal closed form, per point: H_k = d2 I + (d1_k - d2) r_k r_k^T / |r_k|^2, r_k = Omega_k.
+        # ``u`` is (6,), or (N, 6) with one twist per point (the batched vector environment stacks the points of
+        # many copies, each with its own twist); the arithmetic is the same element by element.
         alpha, damping, d2, d1_min = gains
         x, y = s[:, 0], s[:, 1]
-        r = s * u[2] - u[:2]
+        r = s * u[..., 2:3] - u[..., :2]
         s_tilde = s_hat.reshape(-1, 2) - s
         proj = r[:, 0] * s_tilde[:, 0] + r[:, 1] * s_tilde[:, 1]
         sig2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
@@ -430,11 +432,11 @@ class PerspectivePointsModel(SfMModel):
         d1 = np.maximum(2.0 * damping * np.sqrt(alpha * sig2), d1_min)
         coef = np.where(excited, (d1 - d2) * proj / np.where(excited, sig2, 1.0), 0.0)
         ds = np.empty_like(s)
-        w = u[3:]
-        ds[:, 0] = x * y * w[0] - (1.0 + x * x) * w[1] + y * w[2]
-        ds[:, 1] = (1.0 + y * y) * w[0] - x * y * w[1] - x * w[2]
+        w0, w1, w2 = u[..., 3], u[..., 4], u[..., 5]
+        ds[:, 0] = x * y * w0 - (1.0 + x * x) * w1 + y * w2
+        ds[:, 1] = (1.0 + y * y) * w0 - x * y * w1 - x * w2
         ds += r * chi[:, None] - d2 * s_tilde - coef[:, None] * r
-        dchi = u[2] * chi * chi + (y * w[0] - x * w[1]) * chi - alpha * proj
+        dchi = u[..., 2] * chi * chi + (y * w0 - x * w1) * chi - alpha * proj
         return ds.reshape(-1), dchi
 
     def _sigma_min_grad(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -144,12 +144,10 @@ class Simulation:
         self.diffuse = check_nonnegative("diffuse", diffuse)
         if self.ambient + self.diffuse <= 0.0:
             raise ValueError("ambient + diffuse must be > 0, or every target renders black")
-        self._physics = p.connect(p.DIRECT)
-        try:
-            self._render = p.connect(p.DIRECT)
-        except p.error:
-            p.disconnect(physicsClientId=self._physics)
-            raise
+        self._gravity = g
+        self._ground = bool(ground)
+        self._physics_id: int | None = None
+        self._render_id: int | None = None
         self._closed = False
         self._bodies: dict[str, int] = {}
         self._targets: dict[str, Target] = {}
@@ -158,12 +156,27 @@ class Simulation:
         self._snapshots: dict[int, int] = {}
         self._projection_cache: dict[PinholeCamera, list[float]] = {}
         self._pre_render_hooks: list[Callable[[], None]] = []
+        self._pending: dict[str, Callable[[], list[int]]] = {}
+        self._render_used = False
         self._timestep = timestep
-        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self._physics)
-        p.setGravity(float(g[0]), float(g[1]), float(g[2]), physicsClientId=self._physics)
-        p.setTimeStep(timestep, physicsClientId=self._physics)
-        if ground:
-            with self._loading(self._physics):
+
+    def _connect(self) -> None:
+        """Connect both DIRECT clients (on first use: an environment that never renders nor loads an arm, such as
+        the free camera with projected features, never pays for them)."""
+        self._check_open()
+        physics = p.connect(p.DIRECT)
+        try:
+            render = p.connect(p.DIRECT)
+        except p.error:
+            p.disconnect(physicsClientId=physics)
+            raise
+        self._physics_id, self._render_id = physics, render
+        g = self._gravity
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=physics)
+        p.setGravity(float(g[0]), float(g[1]), float(g[2]), physicsClientId=physics)
+        p.setTimeStep(self._timestep, physicsClientId=physics)
+        if self._ground:
+            with self._loading(physics):
                 vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[1.5, 1.5, 0.005], rgbaColor=[0.8, 0.8, 0.78, 1.0],
                                          physicsClientId=self._physics)
                 self._bodies["ground"] = p.createMultiBody(0.0, -1, vs, basePosition=[0.0, 0.0, GROUND_TOP_Z - 0.005],
@@ -180,9 +193,11 @@ class Simulation:
         if getattr(self, "_closed", True):
             return
         self._closed = True
-        for cid in (self._physics, self._render):
-            with contextlib.suppress(Exception):
-                p.disconnect(physicsClientId=cid)
+        for cid in (self._physics_id, self._render_id):
+            if cid is not None:
+                with contextlib.suppress(Exception):
+                    p.disconnect(physicsClientId=cid)
+        self._physics_id = self._render_id = None
 
     def __del__(self) -> None:
         with contextlib.suppress(Exception):
@@ -198,6 +213,23 @@ class Simulation:
     def closed(self) -> bool:
         """True once :meth:`close` has run."""
         return self._closed
+
+    @property
+    def _physics(self) -> int:
+        if self._physics_id is None:
+            self._connect()
+        return self._physics_id  # type: ignore[return-value]
+
+    @property
+    def _render(self) -> int:
+        if self._render_id is None:
+            self._connect()
+        return self._render_id  # type: ignore[return-value]
+
+    @property
+    def connected(self) -> bool:
+        """True once the PyBullet clients exist (they are connected on first use) and until :meth:`close`."""
+        return self._physics_id is not None
 
     @property
     def physics_client(self) -> int:
@@ -240,19 +272,21 @@ class Simulation:
             The PyBullet body id.
         """
         self._check_open()
+        client = self._physics  # connects (and builds the ground) on first use
         if not isinstance(name, str) or not name or name in self._bodies:
             raise ValueError(f"name must be a new non-empty body name, got {name!r} (existing: {sorted(self._bodies)})")
         pos = as_array("base_position", base_position, (3,))
         quat = as_array("base_orientation", base_orientation, (4,))
-        with self._loading(self._physics):
+        with self._loading(client):
             body = p.loadURDF(file_name, basePosition=pos.tolist(), baseOrientation=quat.tolist(),
-                              useFixedBase=bool(fixed_base), physicsClientId=self._physics)
+                              useFixedBase=bool(fixed_base), physicsClientId=client)
         self._bodies[name] = body
         return body
 
     @property
     def body_names(self) -> tuple[str, ...]:
-        """Names of the bodies of the physics client, in loading order."""
+        """Names of the bodies of the physics client, in loading order (connects the clients if needed)."""
+        self._physics  # noqa: B018  (the ground is built on connection)
         return tuple(self._bodies)
 
     def body_id(self, name: str) -> int:
@@ -357,9 +391,21 @@ class Simulation:
         p.restoreState(stateId=int(state_id), physicsClientId=self._physics)
 
     # ------------------------------------------------------------------ targets (render client)
-    def _new_target(self, record: Target, bodies: list[int]) -> None:
+    def _new_target(self, record: Target, build: Callable[[], list[int]]) -> None:
+        """Register a target; its bodies are created by ``build()`` at the next render (see :meth:`_flush`)."""
         self._targets[record.name] = record
-        self._target_bodies[record.name] = bodies
+        self._pending[record.name] = build
+
+    def _flush(self) -> None:
+        """Create the bodies of the targets added since the last render.
+
+        Targets are built lazily: an environment that only projects geometry (``obs_mode="features"``,
+        ``measurement="projection"``) never pays for creating bodies, nor for resetting the render client.
+        """
+        for name, build in self._pending.items():
+            self._target_bodies[name] = build()
+            self._render_used = True
+        self._pending.clear()
 
     def _check_new_target(self, name: str) -> None:
         self._check_open()
@@ -386,9 +432,12 @@ class Simulation:
         """Point markers: one sphere of ``radius`` (m) centred on each of the (N, 3) world points ``wP``."""
         self._check_new_target(name)
         rec = PointsTarget.build(name, wP, radius, rgba)
-        with self._loading(self._render):
-            bodies = self._bodies_at(self._sphere_shape(rec.radius, rec.rgba), rec.points)
-        self._new_target(rec, bodies)
+
+        def build() -> list[int]:
+            with self._loading(self._render):
+                return self._bodies_at(self._sphere_shape(rec.radius, rec.rgba), rec.points)
+
+        self._new_target(rec, build)
         return rec
 
     def add_sphere(self, name: str, center: np.ndarray, radius: float,
@@ -396,9 +445,12 @@ class Simulation:
         """A sphere of ``radius`` (m) centred at the (3,) world point ``center``."""
         self._check_new_target(name)
         rec = SphereTarget.build(name, center, radius, rgba)
-        with self._loading(self._render):
-            bodies = self._bodies_at(self._sphere_shape(rec.radius, rec.rgba), rec.center[None, :])
-        self._new_target(rec, bodies)
+
+        def build() -> list[int]:
+            with self._loading(self._render):
+                return self._bodies_at(self._sphere_shape(rec.radius, rec.rgba), rec.center[None, :])
+
+        self._new_target(rec, build)
         return rec
 
     def add_cylinder(self, name: str, center: np.ndarray, axis: np.ndarray, radius: float, length: float,
@@ -406,11 +458,14 @@ class Simulation:
         """A closed cylinder of ``radius`` and ``length`` (m) whose axis passes through ``center`` along ``axis``."""
         self._check_new_target(name)
         rec = CylinderTarget.build(name, center, axis, radius, length, rgba)
-        with self._loading(self._render):
-            shape = self._visual(("cylinder", rec.radius, rec.length, rec.rgba), shapeType=p.GEOM_CYLINDER,
-                                 radius=rec.radius, length=rec.length, rgbaColor=list(rec.rgba))
-            bodies = self._bodies_at(shape, rec.center[None, :], matrix_to_quaternion(rec.wRo))
-        self._new_target(rec, bodies)
+
+        def build() -> list[int]:
+            with self._loading(self._render):
+                shape = self._visual(("cylinder", rec.radius, rec.length, rec.rgba), shapeType=p.GEOM_CYLINDER,
+                                     radius=rec.radius, length=rec.length, rgbaColor=list(rec.rgba))
+                return self._bodies_at(shape, rec.center[None, :], matrix_to_quaternion(rec.wRo))
+
+        self._new_target(rec, build)
         return rec
 
     def add_plane(self, name: str, wMo: np.ndarray, size: Sequence[float] = (0.3, 0.2),
@@ -435,21 +490,25 @@ class Simulation:
         rec = PlaneTarget.build(name, wMo, size, polygon, points, rgba, shape_rgba, point_rgba, point_radius)
         M = rec.wMo
         pos, quat = _pose_parts(M)
-        bodies: list[int] = []
-        with self._loading(self._render):
-            half = [0.5 * float(rec.size[0]), 0.5 * float(rec.size[1]), 0.5 * PlaneTarget.PLATE_THICKNESS]
-            plate = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(rec.rgba),
-                                        physicsClientId=self._render)
-            plate_centre = M[:3, 3] - (PlaneTarget.PLATE_GAP + half[2]) * M[:3, 2]
-            bodies += self._bodies_at(plate, plate_centre[None, :], quat)
-            if rec.polygon is not None:
-                bodies += self._polygon_body(rec.polygon, rec.shape_rgba, pos, quat)
-            if rec.points is not None:
-                disc = self._visual(("disc", rec.point_radius, rec.point_rgba), shapeType=p.GEOM_CYLINDER,
-                                    radius=rec.point_radius, length=PlaneTarget.DISC_THICKNESS,
-                                    rgbaColor=list(rec.point_rgba))
-                bodies += self._bodies_at(disc, rec.world_points, quat)
-        self._new_target(rec, bodies)
+
+        def build() -> list[int]:
+            bodies: list[int] = []
+            with self._loading(self._render):
+                half = [0.5 * float(rec.size[0]), 0.5 * float(rec.size[1]), 0.5 * PlaneTarget.PLATE_THICKNESS]
+                plate = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(rec.rgba),
+                                            physicsClientId=self._render)
+                plate_centre = M[:3, 3] - (PlaneTarget.PLATE_GAP + half[2]) * M[:3, 2]
+                bodies += self._bodies_at(plate, plate_centre[None, :], quat)
+                if rec.polygon is not None:
+                    bodies += self._polygon_body(rec.polygon, rec.shape_rgba, pos, quat)
+                if rec.points is not None:
+                    disc = self._visual(("disc", rec.point_radius, rec.point_rgba), shapeType=p.GEOM_CYLINDER,
+                                        radius=rec.point_radius, length=PlaneTarget.DISC_THICKNESS,
+                                        rgbaColor=list(rec.point_rgba))
+                    bodies += self._bodies_at(disc, rec.world_points, quat)
+            return bodies
+
+        self._new_target(rec, build)
         return rec
 
     def _polygon_body(self, polygon: np.ndarray, rgba: tuple, pos: list[float], quat: Sequence[float]) -> list[int]:
@@ -480,16 +539,20 @@ class Simulation:
         self._check_open()
         if name not in self._targets:
             raise ValueError(f"no target named {name!r}; targets: {sorted(self._targets)}")
-        for body in self._target_bodies.pop(name):
-            p.removeBody(body, physicsClientId=self._render)
+        if self._pending.pop(name, None) is None:
+            for body in self._target_bodies.pop(name):
+                p.removeBody(body, physicsClientId=self._render)
         del self._targets[name]
 
     def clear_targets(self) -> None:
         """Remove every target and free their shapes (resets the render client)."""
         self._check_open()
-        p.resetSimulation(physicsClientId=self._render)
+        if self._render_used:
+            p.resetSimulation(physicsClientId=self._render)
+            self._render_used = False
         self._targets.clear()
         self._target_bodies.clear()
+        self._pending.clear()
         self._shape_cache.clear()
 
     # ------------------------------------------------------------------ rendering
@@ -538,6 +601,7 @@ class Simulation:
             axis in metres; background pixels read ``render_far``.
         """
         self._check_open()
+        self._flush()
         if not isinstance(camera, PinholeCamera):
             raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
         wMc = check_pose("wMc", wMc)
@@ -564,6 +628,7 @@ class Simulation:
             (height, width, 3) uint8 image.
         """
         self._check_open()
+        self._flush()
         for hook in self._pre_render_hooks:
             hook()
         camera = PinholeCamera.from_fov(width, height, fov_y_deg)

@@ -1,0 +1,209 @@
+"""The common part of every baseline policy: the stable-baselines3-compatible ``predict``, environment support
+checks, reading ``info`` and turning a camera twist into an action.
+
+A baseline computes a camera twist ``u = (v, w)`` (camera frame, linear first, m/s and rad/s) from the step's
+``info``; :meth:`BaselinePolicy.predict` saturates it uniformly to the environment's bounds
+(:func:`baselines.laws.saturate_twist`) and maps it with ``env.unwrapped.twist_to_action``.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+
+from baselines.laws import saturate_twist
+from baselines.spec import format_spec
+from vsenvs._checks import check_choice
+
+__all__ = [
+    "choice",
+    "ESTIMATION_ENVS",
+    "REACH_ENVS",
+    "VI_ENVS",
+    "ALL_ENVS",
+    "BaselinePolicy",
+    "env_family",
+    "env_id_of",
+    "family_of_id",
+]
+
+ESTIMATION_ENVS: tuple[str, ...] = ("vsenvs/PointDepth-v0", "vsenvs/SphereRadius-v0", "vsenvs/CylinderRadius-v0",
+                                    "vsenvs/PlaneStructure-v0")
+REACH_ENVS: tuple[str, ...] = ("vsenvs/IBVSReach-v0", "vsenvs/ActiveIBVS-v0")
+VI_ENVS: tuple[str, ...] = ("vsenvs/VisualInertialCalib-v0",)
+ALL_ENVS: tuple[str, ...] = ESTIMATION_ENVS + REACH_ENVS + VI_ENVS
+
+
+def choice(name: str, value: Any, choices: Sequence[str]) -> str:
+    """``check_choice`` for string options, accepting the booleans a spec string makes of ``true``/``false``
+    (``"ibvs:depth=true"`` gives ``depth=True``, which means the choice ``"true"``)."""
+    if isinstance(value, bool) and str(value).lower() in choices:
+        return str(value).lower()
+    return str(check_choice(name, value, choices))
+
+
+def family_of_id(env_id: str) -> str:
+    """``"vsenvs/IBVSReach-v0"`` -> ``"IBVSReach"`` (namespace and version dropped)."""
+    name = str(env_id).split("/")[-1]
+    base, sep, version = name.rpartition("-v")
+    return base if sep and version.isdigit() else name
+
+
+def env_id_of(env: Any) -> str | None:
+    """The registered id of an environment (``env.spec.id`` or that of ``env.unwrapped``), or None."""
+    for candidate in (env, getattr(env, "unwrapped", None)):
+        spec = getattr(candidate, "spec", None)
+        if spec is not None and getattr(spec, "id", None):
+            return str(spec.id)
+    return None
+
+
+def env_family(env: Any) -> str:
+    """The family name of an environment: from its registered id, else its class name without ``Env``."""
+    env_id = env_id_of(env)
+    if env_id is not None:
+        return family_of_id(env_id)
+    name = type(getattr(env, "unwrapped", env)).__name__
+    return name[:-3] if name.endswith("Env") else name
+
+
+class BaselinePolicy:
+    """Base class: an analytic controller with the ``predict`` signature of a stable-baselines3 model.
+
+    Attributes:
+        name: the registry name (``make_baseline(name, ...)``).
+        supported_envs: ids of the environments the law applies to.
+        oracle: True when the policy reads ground truth from ``info`` (reports label such baselines as oracles).
+        kwargs: the arguments it was made with (for :attr:`spec`).
+        env: the environment it acts on; ``base = env.unwrapped``.
+    """
+
+    name: ClassVar[str] = ""
+    supported_envs: ClassVar[tuple[str, ...]] = ()
+    needs_info: ClassVar[bool] = True
+
+    def __init__(self, env: Any, **kwargs: Any) -> None:
+        family = env_family(env)
+        supported = {family_of_id(e) for e in self.supported_envs}
+        if family not in supported:
+            raise ValueError(
+                f"baseline {self.name!r} does not support the environment {env_id_of(env) or family!r}; "
+                f"it supports {', '.join(self.supported_envs)}"
+            )
+        self.env = env
+        self.base = env.unwrapped
+        self.kwargs = dict(kwargs)
+        self.oracle = False
+        self._last_time: float | None = None
+
+    @classmethod
+    def non_default(cls, values: Mapping[str, Any]) -> dict[str, Any]:
+        """The constructor arguments in ``values`` (e.g. ``locals()``) that differ from their defaults, in
+        signature order: what :attr:`spec` records."""
+        out = {}
+        for name, param in inspect.signature(cls.__init__).parameters.items():
+            if name in ("self", "env") or name not in values:
+                continue
+            value = values[name]
+            default = param.default
+            same = default is not inspect.Parameter.empty and type(value) is type(default) and value == default
+            if not same:
+                out[name] = value
+        return out
+
+    @classmethod
+    def arguments(cls) -> tuple[str, ...]:
+        """Names of the keyword arguments the baseline accepts."""
+        return tuple(n for n in inspect.signature(cls.__init__).parameters if n not in ("self", "env"))
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def spec(self) -> str:
+        """The spec string that rebuilds this policy (``make_baseline(policy.spec, env)``)."""
+        return format_spec(self.name, self.kwargs)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the internal state (start of an episode). ``seed`` matters only for stochastic baselines."""
+        self._last_time = None
+        self._reset_state()
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True,
+                info: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None) -> tuple[np.ndarray, Any]:
+        """Action for the current step, as ``stable_baselines3`` models return it.
+
+        Args:
+            observation: the environment's observation (unused by the analytic laws, which read ``info``).
+            state: recurrent state; returned unchanged.
+            episode_start: when truthy, the internal state is reset first (SB3's recurrent convention).
+            deterministic: accepted for compatibility; the laws are deterministic (``random`` draws regardless).
+            info: the ``info`` dict of the last ``reset``/``step`` (or a one-element list of them, as a VecEnv
+                returns); required by every baseline except ``random``.
+
+        Returns:
+            ``(action, state)``; action is float32 (6,) in [-1, 1] (or (1, 6) when ``info`` was a one-element list).
+        """
+        batched = isinstance(info, (list, tuple))
+        if batched:
+            if len(info) != 1:
+                raise ValueError(f"info must be one dict (or a list of one), got a list of {len(info)}; "
+                                 "a baseline drives a single environment")
+            info = info[0]
+        if info is None and self.needs_info:
+            raise ValueError(f"baseline {self.name!r} needs the step's info dict: call predict(obs, info=info)")
+        if info is not None and not isinstance(info, Mapping):
+            raise ValueError(f"info must be a dict, got {type(info).__name__}")
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        if info is not None:
+            t = float(info.get("time", 0.0))
+            if self._last_time is not None and t < self._last_time - 1e-12:
+                self.reset()  # a new episode began without reset()
+            if self._last_time is None or t <= 0.0:
+                self._reset_state()
+            self._last_time = t
+        u = np.asarray(self.twist(info or {}), dtype=np.float64)
+        if u.shape != (6,) or not np.all(np.isfinite(u)):
+            u = np.zeros(6)
+        u = saturate_twist(u, self.base.max_linear_velocity, self.base.max_angular_velocity)
+        action = np.asarray(self.base.twist_to_action(u), dtype=np.float32)
+        return (action[None, :] if batched else action), state
+
+    def __call__(self, observation: Any, info: Mapping[str, Any] | None = None) -> np.ndarray:
+        """Shorthand for ``predict(observation, info=info)[0]``."""
+        return self.predict(observation, info=info)[0]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.spec!r}{', oracle' if self.oracle else ''})"
+
+    # ------------------------------------------------------------------ subclass hooks
+    def _reset_state(self) -> None:
+        """Reset per-episode state (no-op for memoryless laws)."""
+
+    def twist(self, info: Mapping[str, Any]) -> np.ndarray:
+        """The (6,) camera twist to apply, before saturation."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _read(info: Mapping[str, Any], key: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+        if key not in info:
+            raise ValueError(f"info has no {key!r}: this baseline needs it (got keys {sorted(info)})")
+        arr = np.asarray(info[key], dtype=np.float64)
+        if shape is not None and arr.shape != shape:
+            raise ValueError(f"info[{key!r}] must have shape {shape}, got {arr.shape}")
+        return arr
+
+    @property
+    def dt(self) -> float:
+        return float(self.base.dt)
+
+    @property
+    def max_linear_velocity(self) -> float:
+        return float(self.base.max_linear_velocity)
+
+    @property
+    def max_angular_velocity(self) -> float:
+        return float(self.base.max_angular_velocity)

@@ -1,0 +1,288 @@
+"""PlaneStructure-v0 (points and moments): checkers, determinism, corner detection, and the plane observers."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import vsenvs  # noqa: F401  (registers the ids)
+from vsenvs.camera import PinholeCamera
+from vsenvs.envs.measure import polygon_corners
+from vsenvs.envs.plane_structure import PLANE_POINTS, PLANE_POLYGON
+from vsenvs.estimators.sfm_models import PlanePointsModel
+from vsenvs.geometry import exp_so3, rotation_about
+
+ENV_ID = "vsenvs/PlaneStructure-v0"
+FEATURES = ("points", "moments")
+
+
+def _cMo(tilt_deg: float = 20.0, depth: float = 0.6) -> np.ndarray:
+    cMo = np.eye(4)
+    cMo[:3, :3] = exp_so3(np.array([0.6, 0.8, 0.0]) * np.radians(tilt_deg)) @ rotation_about("x", np.pi)
+    cMo[:3, 3] = [0.01, -0.02, depth]
+    return cMo
+
+
+def _action(env, u) -> np.ndarray:
+    return env.unwrapped.twist_to_action(np.asarray(u, dtype=np.float64))
+
+
+@pytest.mark.parametrize("features", FEATURES)
+@pytest.mark.parametrize("obs_mode", ["features", "rgb", "rgb+features"])
+def test_checkers_pass_without_warnings(features: str, obs_mode: str) -> None:
+    env = gym.make(ENV_ID, robot="free", obs_mode=obs_mode, features=features)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped, warn=True)
+    env.close()
+    env.close()
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_random_steps_stay_in_the_spaces(features: str) -> None:
+    env = gym.make(ENV_ID, robot="free", features=features, pixel_noise=0.5)
+    env.action_space.seed(3)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == ((24,) if features == "points" else (14,))
+    for _ in range(200):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert reward == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+        assert info["depths"].shape == (5,) and info["estimate"].shape == (3,)
+        if terminated or truncated:
+            obs, info = env.reset()
+            assert info["visible"]
+    env.close()
+    env.close()
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_same_seed_and_actions_give_identical_episodes(features: str) -> None:
+    actions = np.random.default_rng(7).uniform(-1, 1, size=(100, 6)).astype(np.float32)
+    runs = []
+    for _ in range(2):
+        env = gym.make(ENV_ID, robot="free", features=features, pixel_noise=1.0)
+        obs, info = env.reset(seed=13)
+        trace = [(obs, 0.0, info)]
+        for a in actions:
+            obs, r, term, trunc, info = env.step(a)
+            trace.append((obs, r, info))
+            if term or trunc:
+                obs, info = env.reset()
+                trace.append((obs, 0.0, info))
+        runs.append(trace)
+        env.close()
+    assert len(runs[0]) == len(runs[1])
+    for (o1, r1, i1), (o2, r2, i2) in zip(*runs):
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+        assert i1.keys() == i2.keys()
+        for key in i1:
+            if isinstance(i1[key], dict):
+                assert i1[key] == i2[key]
+            else:
+                np.testing.assert_array_equal(np.asarray(i1[key]), np.asarray(i2[key]), err_msg=key)
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_true_plane_and_info(features: str) -> None:
+    env = gym.make(ENV_ID, robot="free", features=features)
+    cMo = _cMo()
+    _, info = env.reset(seed=0, options={"cMo": cMo})
+    model = PLANE_POINTS if features == "points" else PLANE_POLYGON
+    cP = model @ cMo[:3, :2].T + cMo[:3, 3]
+    chi = info["true_value"]
+    # 1/Z = A x + B y + C at every point, and chi = n/d with n^T P = d.
+    xy = cP[:, :2] / cP[:, 2:3]
+    np.testing.assert_allclose(xy @ chi[:2] + chi[2], 1.0 / cP[:, 2], rtol=1e-12)
+    np.testing.assert_allclose(chi, PlanePointsModel.plane(cP), rtol=1e-10)
+    np.testing.assert_allclose(info["features"], xy.reshape(-1), rtol=1e-12)
+    np.testing.assert_allclose(info["depths"], cP[:, 2], rtol=1e-12)
+    np.testing.assert_allclose(info["cMo"], cMo, atol=1e-12)
+    if features == "points":
+        np.testing.assert_allclose(info["centroid"], xy.mean(axis=0), rtol=1e-12)
+        assert info["point_estimates"].shape == (5,)
+    else:
+        np.testing.assert_allclose(info["centroid"], info["moments"][:2], rtol=1e-12)
+        assert info["point_estimates"].shape == (3,)
+    # The observer's depth at the centroid, from its plane.
+    c = info["centroid"]
+    assert info["centroid_depth"] == pytest.approx(1.0 / float(info["estimate"] @ [c[0], c[1], 1.0]), rel=1e-9)
+    env.close()
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_initial_estimate_is_drawn_as_in_point_depth(features: str) -> None:
+    env = gym.make(ENV_ID, robot="free", features=features)
+    for seed in range(20):
+        _, info = env.reset(seed=seed)
+        assert info["visible"]
+        assert 0.5 - 0.15 <= info["depths"].mean() <= 0.9 + 0.15
+        if features == "points":
+            ratio = info["point_estimates"] * info["depths"]  # chi-hat_k / chi_k
+        else:
+            keep = np.abs(info["true_value"]) > 1e-3
+            ratio = info["point_estimates"][keep] / info["true_value"][keep]
+        f = np.abs(np.log(ratio))
+        assert np.all(f >= np.log(1.25) - 1e-9) and np.all(f <= np.log(2.0) + 1e-9)
+    env.close()
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_pure_rotation_leaves_the_error_unchanged_and_sigma_zero(features: str) -> None:
+    env = gym.make(ENV_ID, robot="free", features=features)
+    cMo = _cMo()
+    _, info = env.reset(seed=0, options={"cMo": cMo})
+    chi0 = 1.5 * (1.0 / info["depths"] if features == "points" else info["true_value"])
+    _, info = env.reset(seed=0, options={"cMo": cMo, "initial_estimate": chi0})
+    e0 = info["estimation_error"]
+    assert e0 == pytest.approx(0.5, rel=1e-9)
+    for _ in range(25):
+        _, _, term, _, info = env.step(_action(env, [0, 0, 0, 0.05, -0.08, 0.15]))
+        assert not term
+        assert info["sigma_min"] == pytest.approx(0.0, abs=1e-15)
+    assert info["estimation_error"] == pytest.approx(e0, rel=1e-7)
+    assert np.linalg.norm(info["cMo"][:3, 3] - cMo[:3, 3]) > 0.01  # the target moved in the camera frame
+    env.close()
+
+
+@pytest.mark.parametrize("features, max_steps", [("points", 40), ("moments", 100)])
+def test_lateral_translation_drives_the_plane_error_to_success(features: str, max_steps: int) -> None:
+    env = gym.make(ENV_ID, robot="free", features=features)
+    _, info = env.reset(seed=0, options={"cMo": _cMo()})
+    e0 = info["estimation_error"]
+    v = np.array([0.1, 0.0, 0.0])
+    for _ in range(max_steps):
+        _, _, term, _, info = env.step(_action(env, [*v, 0, 0, 0]))
+        if features == "points":
+            # The points model's observability: the worst point's |A_k v|^2, A_k = [[-1, 0, x], [0, -1, y]].
+            xy = info["features"].reshape(-1, 2)
+            rows = xy * v[2] - v[:2]
+            assert info["sigma_min"] == pytest.approx(float(np.min(np.sum(rows * rows, axis=1))), rel=1e-9)
+        if term:
+            break
+    assert e0 > 0.2
+    assert info["is_success"] and info["estimation_error"] < env.unwrapped.estimation_tolerance
+    env.close()
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_observability_matches_the_model(features: str) -> None:
+    env = gym.make(ENV_ID, robot="free", features=features)
+    _, info = env.reset(seed=0, options={"cMo": _cMo()})
+    model = env.unwrapped.structure_model
+    s = info["features"].reshape(5, 2)
+    v = np.array([0.04, -0.03, 0.06])
+    sigma, grad = env.unwrapped.observability(v)
+    assert sigma == pytest.approx(model.sigma_min(s, v), rel=1e-12)
+    # The gradient is that of sigma_min: compare with central differences.
+    h = 1e-6
+    fd = [(model.sigma_min(s, v + h * e) - model.sigma_min(s, v - h * e)) / (2 * h) for e in np.eye(3)]
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-12)
+    env.close()
+
+
+def test_polygon_corners_are_sub_pixel_on_a_rasterised_polygon() -> None:
+    """Corners of the pentagon rasterised at pixel centres (sides of 100-150 px, random pose, corners listed in a
+    random order and predicted 2 px off): median error well under a pixel; the worst corners, between sides nearly
+    aligned with the grid (whose sub-pixel position a binary mask does not hold), within a pixel."""
+    cam = PinholeCamera(fx=600.0, fy=600.0, cx=159.5, cy=119.5, width=320, height=240)
+    rng = np.random.default_rng(0)
+    v, u = np.mgrid[0:240, 0:320]
+    errors = []
+    for _ in range(30):
+        th = rng.uniform(-np.pi, np.pi)
+        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        uv = PLANE_POLYGON @ R.T * rng.uniform(600.0, 800.0) + [160.0, 120.0] + rng.uniform(-5.0, 5.0, size=2)
+        # Pixel centres inside the convex polygon (counter-clockwise in (u, v) after the rotation).
+        inside = np.ones(u.shape, dtype=bool)
+        for k in range(len(uv)):
+            p, q = uv[k], uv[(k + 1) % len(uv)]
+            inside &= (q[0] - p[0]) * (v - p[1]) - (q[1] - p[1]) * (u - p[0]) >= 0.0
+        mask = inside.astype(np.uint8) * 255
+        order = rng.permutation(len(uv))
+        found, ok = polygon_corners(mask, cam, uv[order] + rng.normal(0.0, 2.0, size=uv.shape))
+        assert ok
+        errors.extend(np.linalg.norm(found - uv[order], axis=1))
+    assert np.median(errors) < 0.15
+    assert np.max(errors) < 1.0
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_image_and_projection_points_agree_within_a_pixel(features: str) -> None:
+    env_p = gym.make(ENV_ID, robot="free", features=features, measurement="projection")
+    env_i = gym.make(ENV_ID, robot="free", features=features, measurement="image")
+    cam = env_p.unwrapped.camera
+    for seed in range(3):
+        _, ip = env_p.reset(seed=seed)
+        _, ii = env_i.reset(seed=seed)
+        a = np.array([0.3, -0.2, 0.1, 0.05, -0.05, 0.1], dtype=np.float32)
+        for _ in range(2):
+            _, _, _, _, ip = env_p.step(a)
+            _, _, _, _, ii = env_i.step(a)
+        assert ii["visible"] and ip["visible"]
+        up = cam.normalized_to_pixel(ip["features"].reshape(-1, 2))
+        ui = cam.normalized_to_pixel(ii["features"].reshape(-1, 2))
+        assert np.max(np.linalg.norm(up - ui, axis=1)) < 1.0
+    env_p.close()
+    env_i.close()
+
+
+@pytest.mark.parametrize("features", FEATURES)
+def test_panda_smoke_run(features: str) -> None:
+    env = gym.make(ENV_ID, robot="panda", features=features)
+    _, info = env.reset(seed=4)
+    for _ in range(15):
+        obs, _, term, _, info = env.step(_action(env, [0.05, -0.05, 0.0, 0.0, 0.0, 0.0]))
+        assert env.observation_space.contains(obs)
+        assert not term
+    np.testing.assert_allclose(info["camera_velocity"][:3], [0.05, -0.05, 0.0], atol=2e-3)
+    assert info["visible"] and info["sigma_min"] > 0.0
+    env.close()
+
+
+@pytest.mark.parametrize("bad", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(5),
+                                 np.zeros((6, 1))])
+def test_bad_actions_raise(bad: np.ndarray) -> None:
+    env = gym.make(ENV_ID, robot="free")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(6,\)|finite"):
+        env.step(bad)
+    env.close()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"features": "lines"}, "features must be one of 'points', 'moments'"),
+    ({"measurement": "lidar"}, "'projection', 'image'"),
+    ({"observer_gain": -2.0}, "observer_gain"),
+])
+def test_bad_arguments_raise(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        gym.make(ENV_ID, robot="free", **kwargs)
+
+
+def _facing_away() -> np.ndarray:
+    cMo = _cMo()
+    cMo[:3, :3] = cMo[:3, :3] @ rotation_about("x", np.pi)
+    return cMo
+
+
+@pytest.mark.parametrize("features, options, match", [
+    ("points", {"cMo": np.eye(3)}, r"options\['cMo'\]"),
+    ("points", {"cMo": _facing_away()}, r"options\['cMo'\].*towards the camera"),
+    ("points", {"initial_estimate": [1.0, 2.0, 3.0]}, r"options\['initial_estimate'\].*\(5,\)"),
+    ("points", {"initial_estimate": [1.0, 2.0, -3.0, 1.0, 1.0]}, r"options\['initial_estimate'\]"),
+    ("moments", {"initial_estimate": [1.0, 2.0, 3.0, 4.0, 5.0]}, r"options\['initial_estimate'\].*\(3,\)"),
+    ("moments", {"plane": [0.0, 0.0, 2.0]}, "'plane'.*accepted: 'cMo', 'initial_estimate'"),
+])
+def test_bad_options_name_the_option(features: str, options: dict, match: str) -> None:
+    env = gym.make(ENV_ID, robot="free", features=features)
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options=options)
+    env.close()

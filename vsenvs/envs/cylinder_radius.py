@@ -1,0 +1,437 @@
+"""CylinderRadius-v0: move the camera so that the radius of an observed cylinder is estimated fast."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import cv2
+import numpy as np
+
+from vsenvs._checks import as_array, check_positive
+from vsenvs.camera import PinholeCamera
+from vsenvs.envs import observers
+from vsenvs.envs.base import Measurement, VisualServoEnv
+from vsenvs.envs.measure import fit_image_line, line_chord, marker_mask, mask_edge_points
+from vsenvs.envs.point_depth import draw_initial_factor
+from vsenvs.estimators.active_sfm import ActiveSfMObserver
+from vsenvs.estimators.sfm_models import CylinderModel
+from vsenvs.features import cylinder_limb_lines
+
+__all__ = ["CylinderRadiusEnv", "CYLINDER_RGBA", "CYLINDER_LENGTH", "cylinder_from_limb_lines", "perturb_lines"]
+
+#: Colour of the cylinder (a saturated colour for :func:`vsenvs.envs.measure.marker_mask`).
+CYLINDER_RGBA = (0.0, 1.0, 0.0, 1.0)
+#: Length of the cylinder (m): long enough for the caps to stay out of view.
+CYLINDER_LENGTH = 2.0
+_OPTIONS = ("point", "axis", "radius", "initial_estimate")
+_CAP_SAMPLES = 24
+_CAP_COS = np.cos(np.linspace(0.0, 2.0 * np.pi, _CAP_SAMPLES, endpoint=False))
+_CAP_SIN = np.sin(np.linspace(0.0, 2.0 * np.pi, _CAP_SAMPLES, endpoint=False))
+
+
+def _perpendicular_unit(a: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to the unit vector a."""
+    e = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    return e / np.linalg.norm(e)
+
+
+def _check_option_keys(options: dict[str, Any], accepted: tuple[str, ...]) -> None:
+    for key in options:
+        if key not in accepted:
+            raise ValueError(f"options has an unknown key {key!r}; accepted: {', '.join(map(repr, accepted))}")
+
+
+def cylinder_from_limb_lines(lines: np.ndarray, interior: np.ndarray,
+                             axis_hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Feature ``s = p0_perp / R`` and axis direction a of a cylinder from its two limb lines.
+
+    Each limb ``x cos(theta_i) + y sin(theta_i) = rho_i`` is the image of a plane through the camera centre with
+    normal ``n_i = (cos theta_i, sin theta_i, -rho_i)``, tangent to the cylinder. Both planes contain the axis
+    direction, so ``a`` is proportional to ``n1 x n2``. With the unit normals oriented towards the cylinder
+    (``n_i . X >= 0`` for every point X of it), the axis is at distance R from each plane, ``n_i . p0_perp = R``, and
+    ``a . p0_perp = 0``: s solves ``[n1; n2; a] s = (1, 1, 0)``.
+
+    Args:
+        lines: (4,) ``(rho1, theta1, rho2, theta2)`` (normalized units, radians).
+        interior: (3,) a camera-frame point (or ray ``(x, y, 1)``) of the cylinder, to orient the normals.
+        axis_hint: (3,) direction the returned ``a`` is oriented with (a . hint >= 0); default: ``a_z >= 0``.
+
+    Returns:
+        ``(s (3,), a (3,))``.
+
+    Raises:
+        ValueError: the two lines are the same or the system is singular.
+    """
+    lines = as_array("lines", lines, (4,))
+    interior = as_array("interior", interior, (3,))
+    normals = []
+    for k in range(2):
+        rho, theta = lines[2 * k], lines[2 * k + 1]
+        n = np.array([np.cos(theta), np.sin(theta), -rho])
+        n /= np.linalg.norm(n)
+        normals.append(n if n @ interior >= 0.0 else -n)
+    a = np.cross(normals[0], normals[1])
+    na = float(np.linalg.norm(a))
+    if na < 1e-12:
+        raise ValueError(f"lines must be two distinct limb lines, got {lines.tolist()}")
+    a /= na
+    hint = np.array([0.0, 0.0, 1.0]) if axis_hint is None else as_array("axis_hint", axis_hint, (3,))
+    if a @ hint < 0.0:
+        a = -a
+    M = np.vstack([normals[0], normals[1], a])
+    if abs(np.linalg.det(M)) < 1e-12:
+        raise ValueError(f"the limb planes of lines {lines.tolist()} do not define a cylinder")
+    return np.linalg.solve(M, np.array([1.0, 1.0, 0.0])), a
+
+
+def perturb_lines(lines: np.ndarray, camera: PinholeCamera, noise_px: float,
+                  rng: np.random.Generator) -> np.ndarray | None:
+    """The limb lines ``(rho1, theta1, rho2, theta2)`` as measured with pixel noise of std ``noise_px``.
+
+    Each line is replaced by the line through its two end points on the image border (:func:`line_chord`), each
+    moved by Gaussian noise of std ``noise_px`` pixels along u and v: the offset noise is about ``noise_px / f`` and
+    the angle noise ``sqrt(2) noise_px / L`` for a chord of L pixels, as for a line through two measured points.
+
+    Returns:
+        (4,) perturbed lines, or None when a line misses the image.
+    """
+    out = np.empty(4)
+    for k in range(2):
+        chord = line_chord(lines[2 * k], lines[2 * k + 1], camera)
+        if chord is None:
+            return None
+        xy = camera.pixel_to_normalized(chord + rng.normal(0.0, noise_px, size=(2, 2)))
+        d = xy[1] - xy[0]
+        n = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+        out[2 * k], out[2 * k + 1] = float(n @ xy[0]), float(np.arctan2(n[1], n[0]))
+    return out
+
+
+class CylinderRadiusEnv(VisualServoEnv):
+    """Estimate the radius of an observed cylinder as fast as possible at a bounded camera speed.
+
+    ## Description
+
+    The camera (on the Panda's hand, or free-flying) observes a long static cylinder (2 m, so that its caps stay out
+    of view) of unknown radius R. Its image is two straight lines (the limbs), from which the axis direction a and
+    the feature ``s = p0_perp / R`` are measured exactly (:func:`cylinder_from_limb_lines`; p0_perp the point of the
+    axis closest to the camera centre). The feature moves as ``s_dot = -(I - a a^T) v / R + s x w`` (MATH.md
+    section 3), so the active-SfM observer (:class:`~vsenvs.estimators.sfm_models.CylinderModel`) estimates
+    ``chi = 1/R``. The observability is ``sigma_min = |v|^2 - (a^T v)^2``: translation along the axis and rotation
+    carry no information; translation perpendicular to it gives the assigned response of natural frequency
+    ``sqrt(alpha) |(I - a a^T) v|``.
+
+    ## Action space
+
+    ``Box(-1, 1, (6,), float32)``: camera twist (v, w) in the camera frame, linear first; v is scaled by
+    ``max_linear_velocity`` (m/s) and limited in norm to it, w by ``max_angular_velocity`` (rad/s) per component.
+
+    ## Observation space (``obs_mode="features"``)
+
+    | index | meaning | unit | range |
+    |---|---|---|---|
+    | 0 .. 2 | measured feature s = p0_perp / R (camera frame) | - | [-100, 100] |
+    | 3 | estimated radius R-hat = 1 / chi-hat | m | [0, 1] |
+    | 4 .. 6 | measured axis direction a (unit, camera frame; sign kept continuous) | - | [-1, 1] |
+    | 7 .. 12 | the twist applied during the last step, divided by the action scale | - | [-1, 1] |
+
+    ``obs_mode="rgb"``: the eye-in-hand image (84 x 84 x 3 uint8 by default); ``"rgb+features"``: a Dict of both.
+
+    ## Measurement
+
+    ``measurement="projection"``: the exact limb lines; with ``pixel_noise`` > 0 each limb becomes the line through
+    its two end points on the image border, each moved by Gaussian noise of that std (pixels, per axis)
+    (:func:`perturb_lines`). ``measurement="image"``: the cylinder (green) is segmented in the image rendered at the
+    camera's size; the sub-pixel edge points of the mask (midpoints of inside/outside pixel pairs,
+    :func:`vsenvs.envs.measure.mask_edge_points`) farther than 4 pixels from the image border are split by the
+    side of the band's principal axis (from the mask's moments) and ``cv2.fitLine`` gives each limb (rejected when
+    it is more than 20 degrees from that axis: the detection then fails and the cylinder is lost). In both cases
+    s and a are recovered from the two lines. PyBullet's TinyRenderer draws the cylinder as a polyhedron (the hull
+    of 42 support points of a 32-sided prism, with a 1 mm margin), whose limbs are up to about 1 px off: the image
+    measurement sees |s| 0 to 3 % too small (R-hat up to 3 % too large). The cylinder is visible when both limbs
+    cross the image (2-pixel margin) over at least 40 pixels, every point of these chords sees the cylinder between
+    its caps, and no part of either cap is in the image.
+
+    ## Rewards
+
+    ``reward = sum(info["reward_terms"].values())`` with ``estimation = -w_e min(e, 2)``, e = |chi-hat - chi| / chi;
+    ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when the cylinder is not visible. Defaults w_e = 1,
+    w_u = 0.01, w_v = 1.
+
+    ## Starting state
+
+    R uniform in [0.02, 0.04] m; the axis through the point at normalized image position (x, y) uniform in
+    [-0.1, 0.1]^2 and depth Z uniform in [0.5, 1.0] m (the middle of the cylinder), with direction
+    ``(cos t cos p, cos t sin p, sin t)``: in-plane angle p uniform in [0, pi), tilt t out of the image plane uniform
+    in [-10, 10] degrees. The initial estimate is chi times a factor log-uniform in [1/2, 1/1.25] U [1.25, 2].
+    ``reset(options=...)`` accepts ``"point"`` ((3,) camera-frame point of the axis, the middle of the cylinder, m),
+    ``"axis"`` ((3,) camera-frame direction), ``"radius"`` (m) and ``"initial_estimate"`` (chi-hat(0), 1/m).
+
+    ## Episode end
+
+    Success (terminated, ``info["is_success"]``): the relative error stays below 2 % for 0.2 s. Failure
+    (terminated): the cylinder is not visible (see Measurement). Truncation: 150 steps (6 s).
+
+    ## Info
+
+    Every key of :class:`~vsenvs.envs.base.VisualServoEnv` (``estimate``/``true_value``: chi-hat and chi in 1/m;
+    ``features``: the measurement (s, a) (6,); ``centroid``: the image of p0_perp, ``(s_x, s_y) / s_z``), plus
+    ``depths`` ((1,) true depth of p0_perp, m), ``radius``, ``radius_estimate``, ``centroid_depth`` (the observer's
+    depth of p0_perp, ``s_z R-hat``), ``lines`` (the measured (rho1, theta1, rho2, theta2)) and ``axis`` (true a).
+
+    ## Arguments
+
+    The common arguments of :class:`vsenvs.envs.base.VisualServoEnv` (``dt`` = 0.04 s, ``max_linear_velocity``
+    = 0.1 m/s, ``max_angular_velocity`` = 0.5 rad/s, ...), plus ``observer_gain`` (alpha; default
+    :data:`vsenvs.envs.observers.DEFAULT_CYLINDER_ALPHA` = 3600: w_n = 6 rad/s at 0.1 m/s perpendicular to the axis).
+
+    ## Version history
+
+    * v0: initial version.
+    """
+
+    #: shortest visible part of each limb, pixels.
+    min_limb_length: ClassVar[float] = 40.0
+    #: edge points closer than this to the image border (pixels) are left out of the line fits.
+    edge_margin: ClassVar[float] = 4.0
+
+    def __init__(self, observer_gain: float | None = None, **kwargs: Any) -> None:
+        self.observer_gain = None if observer_gain is None else check_positive("observer_gain", observer_gain)
+        super().__init__(**kwargs)
+        self.structure_model = CylinderModel()
+        self.observer: ActiveSfMObserver | None = None
+        self._wX = np.zeros(3)
+        self._wa = np.array([1.0, 0.0, 0.0])
+        self._radius = 1.0
+        self._axis_prev = np.array([1.0, 0.0, 0.0])
+        self._lines = np.full(4, np.nan)
+        self._options: dict[str, Any] = {}
+
+    # -------------------------------------------------------------- geometry
+    def _feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        low = np.concatenate([np.full(3, -100.0), [0.0], -np.ones(3), -np.ones(6)])
+        high = np.concatenate([np.full(3, 100.0), [1.0], np.ones(3), np.ones(6)])
+        return low, high
+
+    def _spawn(self, options: dict[str, Any]) -> None:
+        _check_option_keys(options, _OPTIONS)
+        given = {key: options[key] for key in ("point", "axis", "radius") if key in options}
+        if "radius" in given:
+            given["radius"] = check_positive("options['radius']", given["radius"])
+        if "axis" in given:
+            a = as_array("options['axis']", given["axis"], (3,))
+            if np.linalg.norm(a) < 1e-9:
+                raise ValueError(f"options['axis'] must be a non-zero direction, got {a.tolist()}")
+            given["axis"] = a / np.linalg.norm(a)
+        if "point" in given:
+            given["point"] = as_array("options['point']", given["point"], (3,))
+        fixed = "point" in given and "axis" in given
+        for _ in range(1000):
+            X, a, R = self._draw(given)
+            p = X - a * (a @ X)
+            if float(p @ p) <= R * R:
+                if fixed:
+                    raise ValueError(f"options['point'] and options['axis'] put the camera inside the cylinder "
+                                     f"(distance to the axis {np.linalg.norm(p):.4g} m <= radius {R} m)")
+                continue
+            # A drawn geometry must be visible; a given axis (point and direction) is kept as it is.
+            if fixed or self._visible_geometry(X, a, R):
+                break
+        else:
+            raise RuntimeError("could not draw a visible cylinder in 1000 tries")
+        wMc = self.robot.camera_pose()
+        self._wX = wMc[:3, :3] @ X + wMc[:3, 3]
+        self._wa = wMc[:3, :3] @ a
+        self._radius = R
+        self._axis_prev = a.copy()
+        self.sim.add_cylinder("cylinder", self._wX, self._wa, R, CYLINDER_LENGTH, rgba=CYLINDER_RGBA)
+        self._options = options
+
+    def _draw(self, given: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, float]:
+        """(middle point, unit axis, radius) in the camera frame: the given ones, the others drawn."""
+        rng = self.np_random
+        R = float(given["radius"]) if "radius" in given else float(rng.uniform(0.02, 0.04))
+        if "axis" in given:
+            a = given["axis"]
+        else:
+            phi = rng.uniform(0.0, np.pi)
+            tilt = np.radians(rng.uniform(-10.0, 10.0))
+            a = np.array([np.cos(tilt) * np.cos(phi), np.cos(tilt) * np.sin(phi), np.sin(tilt)])
+        if "point" in given:
+            X = given["point"]
+        else:
+            xy = rng.uniform(-0.1, 0.1, size=2)
+            Z = float(rng.uniform(0.5, 1.0))
+            X = np.array([xy[0] * Z, xy[1] * Z, Z])
+        return X, a, R
+
+    @property
+    def radius(self) -> float:
+        """True radius R of the cylinder, m."""
+        return self._radius
+
+    def axis_camera(self) -> tuple[np.ndarray, np.ndarray]:
+        """True (middle point (3,), unit axis direction (3,)) of the cylinder in the current camera frame, m."""
+        wMc = self.robot.camera_pose()
+        R = wMc[:3, :3]
+        return R.T @ (self._wX - wMc[:3, 3]), R.T @ self._wa
+
+    def closest_axis_point(self) -> np.ndarray:
+        """(3,) true p0_perp, the point of the axis closest to the camera centre (camera frame, m)."""
+        X, a = self.axis_camera()
+        return X - a * (a @ X)
+
+    def _visible_geometry(self, X: np.ndarray, a: np.ndarray, R: float) -> bool:
+        """True when the exact limbs of the cylinder (camera frame) are in view (:meth:`_limbs_in_view`)."""
+        try:
+            lines = cylinder_limb_lines(X, a, R)
+        except ValueError:
+            return False
+        return self._limbs_in_view(lines, X, a, R)
+
+    def _limbs_in_view(self, lines: np.ndarray, X: np.ndarray, a: np.ndarray, R: float) -> bool:
+        """Both limbs ``lines`` cross the image over ``min_limb_length`` pixels, every ray of these chords meets the
+        cylinder (middle point X, unit axis a, radius R; camera frame) between its caps, and no point of a cap circle
+        is inside the image."""
+        half = 0.5 * CYLINDER_LENGTH
+        cam = self.camera
+        for k in range(2):
+            chord = line_chord(lines[2 * k], lines[2 * k + 1], cam, self.border_margin)
+            if chord is None or np.hypot(*(chord[1] - chord[0])) < self.min_limb_length:
+                return False
+            rays = np.column_stack([(chord[:, 0] - cam.cx) / cam.fx, (chord[:, 1] - cam.cy) / cam.fy, np.ones(2)])
+            # Closest approach of each ray lambda r and the axis X + t a (the tangent point of the limb):
+            # [[r.r, -r.a], [-r.a, 1]] (lambda, t) = (r.X, -a.X).
+            rr, ra, rx, ax = np.sum(rays * rays, axis=1), rays @ a, rays @ X, float(a @ X)
+            det = rr - ra * ra
+            lam = (rx - ra * ax) / det
+            t = (rr * (-ax) + ra * rx) / det
+            if np.any(lam <= 0.0) or np.any(np.abs(t) >= half):
+                return False
+        e1 = _perpendicular_unit(a)
+        circle = R * (np.outer(_CAP_COS, e1) + np.outer(_CAP_SIN, np.cross(a, e1)))
+        for sign in (-1.0, 1.0):
+            P = X + sign * half * a + circle
+            front = P[:, 2] > 0.0
+            if not np.any(front):
+                continue
+            P = P[front]
+            u = cam.cx + cam.fx * P[:, 0] / P[:, 2]
+            v = cam.cy + cam.fy * P[:, 1] / P[:, 2]
+            if np.any((u >= -0.5) & (u <= cam.width - 0.5) & (v >= -0.5) & (v <= cam.height - 0.5)):
+                return False
+        return True
+
+    def _detect_lines(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lines (4,), interior ray (3,)) of the cylinder in the rendered image, or None."""
+        mask = marker_mask(self.sim.render(self.camera, self.robot.camera_pose()), CYLINDER_RGBA)
+        m = cv2.moments(mask, binaryImage=True)
+        if m["m00"] <= 0.0:
+            return None
+        centre = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+        angle = 0.5 * np.arctan2(2.0 * m["mu11"], m["mu20"] - m["mu02"])
+        direction = np.array([np.cos(angle), np.sin(angle)])
+        pts = mask_edge_points(mask, self.edge_margin)
+        rel = pts - centre
+        side = rel[:, 0] * direction[1] - rel[:, 1] * direction[0] > 0.0
+        if np.count_nonzero(side) < 10 or np.count_nonzero(~side) < 10:
+            return None
+        l1 = fit_image_line(pts[side], self.camera)
+        l2 = fit_image_line(pts[~side], self.camera)
+        for _, theta in (l1, l2):
+            # Each limb must run along the band: a short, wide band has no reliable principal axis.
+            d = np.array([-np.sin(theta) * self.camera.fx, np.cos(theta) * self.camera.fy])
+            if abs(d @ direction) < np.cos(np.radians(20.0)) * np.linalg.norm(d):
+                return None
+        interior = np.array([*self.camera.pixel_to_normalized(centre), 1.0])
+        return np.array([*l1, *l2]), interior
+
+    def _measure(self) -> Measurement:
+        X, a_true = self.axis_camera()
+        R = self._radius
+        p0 = X - a_true * (a_true @ X)
+        nan6 = np.full(6, np.nan)
+        lost = Measurement(s=nan6, visible=False, centroid=np.full(2, np.nan), pixels=np.zeros((0, 2)))
+        self._lines = np.full(4, np.nan)
+        try:
+            lines = cylinder_limb_lines(X, a_true, R)
+        except ValueError:  # the camera inside the cylinder, or a limb at infinity
+            return lost
+        if self.pixel_noise > 0.0:
+            lines = perturb_lines(lines, self.camera, self.pixel_noise, self.np_random)
+            if lines is None:
+                return lost
+        visible = self._limbs_in_view(lines, X, a_true, R)
+        interior = p0
+        if self.measurement == "image" and visible:
+            detected = self._detect_lines()
+            if detected is None:
+                return lost
+            lines, interior = detected
+        try:
+            s, a = cylinder_from_limb_lines(lines, interior, self._axis_prev)
+        except ValueError:
+            return lost
+        self._axis_prev = a.copy()
+        self._lines = lines.copy()
+        centroid = s[:2] / s[2] if visible and s[2] > 0.0 else np.full(2, np.nan)
+        pixels = np.zeros((0, 2))
+        if visible:
+            chords = [line_chord(lines[2 * k], lines[2 * k + 1], self.camera) for k in range(2)]
+            pixels = np.vstack([np.zeros((0, 2))] + [c for c in chords if c is not None])
+        return Measurement(s=np.concatenate([s, a]), visible=visible, centroid=centroid, pixels=pixels)
+
+    # -------------------------------------------------------------- observer
+    def _reset_observer(self) -> None:
+        chi = 1.0 / self._radius
+        if "initial_estimate" in self._options:
+            chi0 = np.atleast_1d(as_array("options['initial_estimate']", self._options["initial_estimate"]))
+            if chi0.shape != (1,) or chi0[0] <= 0.0:
+                raise ValueError(f"options['initial_estimate'] must be one inverse radius 1/R-hat > 0 (1/m), got "
+                                 f"{chi0.tolist()}")
+        else:
+            chi0 = chi * draw_initial_factor(self.np_random, 1)
+        alpha = observers.DEFAULT_CYLINDER_ALPHA if self.observer_gain is None else self.observer_gain
+        self.observer = ActiveSfMObserver(self.structure_model, alpha=alpha)
+        s0 = self._meas.s
+        self.observer.reset(chi0, measurement=s0 if np.all(np.isfinite(s0)) else None)
+
+    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
+        self.observer.update(meas.s, twist, self.dt)
+
+    def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
+        chi = np.array([1.0 / self._radius])
+        chi_hat = self.observer.estimate
+        err = float(abs(chi_hat[0] - chi[0]) / chi[0])
+        sigma = self.structure_model.sigma_min(self._meas.s, self._last_twist[:3]) if self._meas.visible else 0.0
+        return err, chi_hat, chi, float(sigma)
+
+    def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
+        """(sigma_min, d sigma_min / d v (3,)) of the cylinder model at the measured axis, for a linear velocity v
+        (3,) in m/s: ``(|v|^2 - (a^T v)^2, 2 (I - a a^T) v)``."""
+        v = as_array("v", v, (3,))
+        s = self._meas.s if np.all(np.isfinite(self._meas.s)) else np.concatenate([np.zeros(3), self._axis_prev])
+        return (float(self.structure_model.sigma_min(s, v)),
+                np.asarray(self.structure_model.sigma_min_grad(s, v), dtype=np.float64))
+
+    def _radius_estimate(self) -> float:
+        chi_hat = float(self.observer.estimate[0])
+        return 1.0 / chi_hat if chi_hat > 1e-6 else np.inf
+
+    def _feature_vector(self, meas: Measurement) -> np.ndarray:
+        s = np.nan_to_num(meas.s, nan=0.0)
+        r_hat = np.clip(self._radius_estimate(), 0.0, 1.0)
+        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
+        return np.concatenate([s[:3], [r_hat], s[3:], self._last_twist / scale])
+
+    def _extra_info(self, meas: Measurement) -> dict[str, Any]:
+        r_hat = self._radius_estimate()
+        depth = float(meas.s[2]) * min(r_hat, 10.0) if meas.visible else np.nan
+        return {
+            "depths": np.array([self.closest_axis_point()[2]]),
+            "radius": float(self._radius),
+            "radius_estimate": float(r_hat),
+            "centroid_depth": float(np.clip(depth, 0.05, 10.0)) if np.isfinite(depth) else np.nan,
+            "lines": self._lines.copy(),
+            "axis": self.axis_camera()[1],
+        }

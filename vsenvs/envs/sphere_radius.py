@@ -1,0 +1,277 @@
+"""SphereRadius-v0: move the camera so that the radius of an observed sphere is estimated fast."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vsenvs._checks import as_array, check_positive
+from vsenvs.camera import PinholeCamera
+from vsenvs.envs import observers
+from vsenvs.envs.base import Measurement, VisualServoEnv
+from vsenvs.envs.measure import ellipse_from_mask, marker_mask, mask_touches_border
+from vsenvs.envs.point_depth import draw_initial_factor
+from vsenvs.estimators.active_sfm import ActiveSfMObserver
+from vsenvs.estimators.sfm_models import SphereModel
+from vsenvs.features import project_sphere, sphere_feature_from_ellipse
+
+__all__ = ["SphereRadiusEnv", "SPHERE_RGBA", "perturb_ellipse", "ellipse_in_image"]
+
+#: Colour of the sphere (a saturated colour for :func:`vsenvs.envs.measure.marker_mask`).
+SPHERE_RGBA = (0.0, 0.0, 1.0, 1.0)
+_OPTIONS = ("center", "radius", "initial_estimate")
+#: Smallest detected blob (pixels) accepted as the sphere in the image.
+_MIN_AREA_PX = 12.0
+
+
+def _check_option_keys(options: dict[str, Any], accepted: tuple[str, ...]) -> None:
+    for key in options:
+        if key not in accepted:
+            raise ValueError(f"options has an unknown key {key!r}; accepted: {', '.join(map(repr, accepted))}")
+
+
+def ellipse_in_image(ellipse: np.ndarray, camera: PinholeCamera, margin: float) -> bool:
+    """True when the whole ellipse ``(xg, yg, n20, n11, n02)`` lies inside the image by ``margin`` pixels.
+
+    The ellipse ``(q - g)^T (4 N)^-1 (q - g) <= 1`` touches its bounding box ``g +- 2 (sqrt(n20), sqrt(n02))``, so it
+    is inside the image exactly when the box is.
+    """
+    g = ellipse[:2]
+    half = 2.0 * np.sqrt(np.maximum(ellipse[[2, 4]], 0.0))
+    corners = camera.normalized_to_pixel(np.stack([g - half, g + half]))
+    return bool(np.all(camera.in_image(corners, margin=margin)))
+
+
+def perturb_ellipse(ellipse: np.ndarray, camera: PinholeCamera, noise_px: float,
+                    rng: np.random.Generator) -> np.ndarray:
+    """The ellipse ``(xg, yg, n20, n11, n02)`` as measured with pixel noise of std ``noise_px``.
+
+    The centre moves by Gaussian noise of std ``noise_px`` pixels along u and v. The second-order part is perturbed
+    through the ellipse's semi-axis matrix in pixels ``S = (4 N_px)^(1/2)`` (eigenvalues: the semi-axes; ``N_px`` the
+    moments in pixels^2): ``S' = S + noise_px W`` with W symmetric, ``W_11, W_22 ~ N(0, 1)`` and ``W_12 ~ N(0, 1/2)``
+    (an isotropic perturbation, whatever the orientation), so that the contour moves by about ``noise_px`` pixels in
+    every direction; then ``N' = S'^2 / 4``. Semi-axes are kept >= 0.5 px.
+    """
+    fx, fy = camera.fx, camera.fy
+    F = np.diag([fx, fy])
+    N = np.array([[ellipse[2], ellipse[3]], [ellipse[3], ellipse[4]]])
+    w, V = np.linalg.eigh(4.0 * F @ N @ F)
+    S = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+    d = rng.normal(0.0, noise_px, size=3)
+    W = np.array([[d[0], d[2] / np.sqrt(2.0)], [d[2] / np.sqrt(2.0), d[1]]])
+    w2, V2 = np.linalg.eigh(S + W)
+    S2 = (V2 * np.maximum(w2, 0.5)) @ V2.T
+    N2 = np.linalg.inv(F) @ (S2 @ S2 / 4.0) @ np.linalg.inv(F)
+    g = camera.pixel_to_normalized(camera.normalized_to_pixel(ellipse[:2]) + rng.normal(0.0, noise_px, size=2))
+    return np.array([g[0], g[1], N2[0, 0], 0.5 * (N2[0, 1] + N2[1, 0]), N2[1, 1]])
+
+
+class SphereRadiusEnv(VisualServoEnv):
+    """Estimate the radius of an observed sphere as fast as possible at a bounded camera speed.
+
+    ## Description
+
+    The camera (on the Panda's hand, or free-flying) observes a static sphere of unknown radius R. Its image is an
+    ellipse, from which the feature ``s = p0 / R`` (p0 the centre, camera frame) is measured exactly
+    (:func:`vsenvs.features.sphere_feature_from_ellipse`): the image gives the direction of the centre and the
+    ratio |p0| / R, not R. The feature moves as ``s_dot = -v / R + s x w`` (MATH.md section 3), so the active-SfM
+    observer (:class:`~vsenvs.estimators.sfm_models.SphereModel`) estimates ``chi = 1/R`` from the measured s and the
+    known twist. The observability is ``sigma_min = |v|^2``: every translation informs (a rotation does not), and the
+    error response is exactly the assigned critically damped one, of natural frequency ``sqrt(alpha) |v|``.
+
+    ## Action space
+
+    ``Box(-1, 1, (6,), float32)``: camera twist (v, w) in the camera frame, linear first; v is scaled by
+    ``max_linear_velocity`` (m/s) and limited in norm to it, w by ``max_angular_velocity`` (rad/s) per component.
+
+    ## Observation space (``obs_mode="features"``)
+
+    | index | meaning | unit | range |
+    |---|---|---|---|
+    | 0 .. 2 | measured feature s = p0 / R (camera frame) | - | [-100, 100] x [-100, 100] x [0, 100] |
+    | 3 | estimated radius R-hat = 1 / chi-hat | m | [0, 1] |
+    | 4 .. 9 | the twist applied during the last step, divided by the action scale | - | [-1, 1] |
+
+    ``obs_mode="rgb"``: the eye-in-hand image (84 x 84 x 3 uint8 by default); ``"rgb+features"``: a Dict of both.
+
+    ## Measurement
+
+    ``measurement="projection"``: the exact image ellipse of the sphere; with ``pixel_noise`` > 0 its centre moves by
+    Gaussian noise of that std (pixels, per axis) and its semi-axis matrix by a symmetric Gaussian matrix of the same
+    scale (:func:`perturb_ellipse`), then s is recovered from the noisy ellipse. ``measurement="image"``: the sphere
+    (blue) is segmented in the image rendered at the camera's size (:func:`vsenvs.envs.measure.marker_mask`), its
+    ``cv2.moments`` give the ellipse (n = mu / a; without the 1/12 pixel^2 term, which biases the moments of a
+    rasterised region: :func:`vsenvs.envs.measure.ellipse_from_mask`) and s is recovered from it. PyBullet's
+    TinyRenderer draws the sphere as the convex hull of 42 points of it, whose outline is 3 to 4 % smaller than the
+    sphere's: the image measurement sees s 3 to 4 % too large, hence R-hat 3 to 4 % too small. The sphere is
+    visible when its whole ellipse is inside the image by 2 pixels (and, for image measurement, the blob does not
+    touch that border).
+
+    ## Rewards
+
+    ``reward = sum(info["reward_terms"].values())`` with ``estimation = -w_e min(e, 2)``, e = |chi-hat - chi| / chi
+    (relative error of 1/R); ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when the sphere is not (entirely)
+    visible. Defaults w_e = 1, w_u = 0.01, w_v = 1.
+
+    ## Starting state
+
+    R uniform in [0.03, 0.06] m; the centre at normalized image position (x, y) uniform in [-0.2, 0.2]^2 and depth
+    Z uniform in [0.5, 1.0] m from the camera's starting pose. The initial estimate is chi-hat(0) = chi times a
+    factor log-uniform in [1/2, 1/1.25] U [1.25, 2]. ``reset(options=...)`` accepts ``"center"`` ((3,) camera-frame
+    centre, m), ``"radius"`` (m) and ``"initial_estimate"`` (chi-hat(0) = 1/R-hat(0), 1/m).
+
+    ## Episode end
+
+    Success (terminated, ``info["is_success"]``): the relative error stays below 2 % for 0.2 s. Failure
+    (terminated): the ellipse leaves the image (2-pixel margin) or the sphere goes behind the camera. Truncation:
+    150 steps (6 s).
+
+    ## Info
+
+    Every key of :class:`~vsenvs.envs.base.VisualServoEnv` (``estimate`` and ``true_value`` are chi-hat and chi in
+    1/m, ``features`` is s, ``centroid`` the measured ellipse centre, normalized), plus ``depths`` ((1,) true depth
+    of the centre, m), ``radius`` (true R), ``radius_estimate`` (R-hat), ``centroid_depth`` (the observer's depth
+    of the centre, ``s_z R-hat``, m) and ``ellipse`` (the measured (xg, yg, n20, n11, n02)).
+
+    ## Arguments
+
+    The common arguments of :class:`vsenvs.envs.base.VisualServoEnv` (``robot``, ``dt`` = 0.04 s, ``obs_mode``,
+    ``measurement``, ``pixel_noise``, ``camera``, ``max_linear_velocity`` = 0.1 m/s, ``max_angular_velocity``
+    = 0.5 rad/s, ``reward_weights``, ``render_mode``, ``image_size``, ``control_mode``), plus ``observer_gain``
+    (alpha; default :data:`vsenvs.envs.observers.DEFAULT_SPHERE_ALPHA` = 3600: w_n = 6 rad/s at 0.1 m/s, the 2 %
+    tolerance reached in 0.97 s from a 100 % initial error).
+
+    ## Version history
+
+    * v0: initial version.
+    """
+
+    def __init__(self, observer_gain: float | None = None, **kwargs: Any) -> None:
+        self.observer_gain = None if observer_gain is None else check_positive("observer_gain", observer_gain)
+        super().__init__(**kwargs)
+        self.structure_model = SphereModel()
+        self.observer: ActiveSfMObserver | None = None
+        self._wC = np.zeros(3)
+        self._radius = 1.0
+        self._ellipse = np.full(5, np.nan)
+        self._options: dict[str, Any] = {}
+
+    # -------------------------------------------------------------- geometry
+    def _feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        low = np.concatenate([[-100.0, -100.0, 0.0], [0.0], -np.ones(6)])
+        high = np.concatenate([[100.0, 100.0, 100.0], [1.0], np.ones(6)])
+        return low, high
+
+    def _spawn(self, options: dict[str, Any]) -> None:
+        _check_option_keys(options, _OPTIONS)
+        if "radius" in options:
+            R = check_positive("options['radius']", options["radius"])
+        else:
+            R = float(self.np_random.uniform(0.03, 0.06))
+        if "center" in options:
+            c = as_array("options['center']", options["center"], (3,))
+            if c[2] <= R:
+                raise ValueError(f"options['center'] must be in front of the camera with Z > radius = {R} m, got "
+                                 f"{c.tolist()}")
+        else:
+            xy = self.np_random.uniform(-0.2, 0.2, size=2)
+            Z = float(self.np_random.uniform(0.5, 1.0))
+            c = np.array([xy[0] * Z, xy[1] * Z, Z])
+        wMc = self.robot.camera_pose()
+        self._wC = wMc[:3, :3] @ c + wMc[:3, 3]
+        self._radius = R
+        self.sim.add_sphere("sphere", self._wC, R, rgba=SPHERE_RGBA)
+        self._options = options
+
+    @property
+    def radius(self) -> float:
+        """True radius R of the sphere, m."""
+        return self._radius
+
+    def center_camera(self) -> np.ndarray:
+        """(3,) true centre of the sphere in the current camera frame, m."""
+        wMc = self.robot.camera_pose()
+        return wMc[:3, :3].T @ (self._wC - wMc[:3, 3])
+
+    def _lost(self) -> Measurement:
+        self._ellipse = np.full(5, np.nan)
+        return Measurement(s=np.full(3, np.nan), visible=False, centroid=np.full(2, np.nan), pixels=np.zeros((0, 2)))
+
+    def _measure(self) -> Measurement:
+        c, R = self.center_camera(), self._radius
+        if c[2] <= R:
+            return self._lost()
+        ellipse = project_sphere(c, R).s
+        if self.pixel_noise > 0.0:
+            ellipse = perturb_ellipse(ellipse, self.camera, self.pixel_noise, self.np_random)
+        visible = ellipse_in_image(ellipse, self.camera, self.border_margin)
+        if self.measurement == "image" and visible:
+            mask = marker_mask(self.sim.render(self.camera, self.robot.camera_pose()), SPHERE_RGBA)
+            detected = ellipse_from_mask(mask, self.camera)
+            if (detected is None or np.count_nonzero(mask) < _MIN_AREA_PX
+                    or mask_touches_border(mask, self.border_margin)):
+                return self._lost()
+            ellipse = detected
+        try:
+            s = sphere_feature_from_ellipse(ellipse)
+        except ValueError:  # a degenerate (noisy or tiny) ellipse
+            return self._lost()
+        self._ellipse = ellipse
+        centroid = ellipse[:2].copy() if visible else np.full(2, np.nan)
+        return Measurement(s=s, visible=visible, centroid=centroid,
+                           pixels=self.camera.normalized_to_pixel(ellipse[None, :2]))
+
+    # -------------------------------------------------------------- observer
+    def _reset_observer(self) -> None:
+        chi = 1.0 / self._radius
+        if "initial_estimate" in self._options:
+            chi0 = np.atleast_1d(as_array("options['initial_estimate']", self._options["initial_estimate"]))
+            if chi0.shape != (1,) or chi0[0] <= 0.0:
+                raise ValueError(f"options['initial_estimate'] must be one inverse radius 1/R-hat > 0 (1/m), got "
+                                 f"{chi0.tolist()}")
+        else:
+            chi0 = chi * draw_initial_factor(self.np_random, 1)
+        alpha = observers.DEFAULT_SPHERE_ALPHA if self.observer_gain is None else self.observer_gain
+        self.observer = ActiveSfMObserver(self.structure_model, alpha=alpha)
+        s0 = self._meas.s
+        self.observer.reset(chi0, measurement=s0 if np.all(np.isfinite(s0)) else None)
+
+    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
+        self.observer.update(meas.s, twist, self.dt)
+
+    def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
+        chi = np.array([1.0 / self._radius])
+        chi_hat = self.observer.estimate
+        err = float(abs(chi_hat[0] - chi[0]) / chi[0])
+        sigma = self.structure_model.sigma_min(self._meas.s, self._last_twist[:3]) if self._meas.visible else 0.0
+        return err, chi_hat, chi, float(sigma)
+
+    def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
+        """(sigma_min, d sigma_min / d v (3,)) of the sphere model for a linear velocity v (3,) in m/s:
+        ``(|v|^2, 2 v)``, whatever the measurement."""
+        v = as_array("v", v, (3,))
+        s = self._meas.s if np.all(np.isfinite(self._meas.s)) else np.array([0.0, 0.0, 1.0])
+        return (float(self.structure_model.sigma_min(s, v)),
+                np.asarray(self.structure_model.sigma_min_grad(s, v), dtype=np.float64))
+
+    def _radius_estimate(self) -> float:
+        chi_hat = float(self.observer.estimate[0])
+        return 1.0 / chi_hat if chi_hat > 1e-6 else np.inf
+
+    def _feature_vector(self, meas: Measurement) -> np.ndarray:
+        s = np.nan_to_num(meas.s, nan=0.0)
+        r_hat = np.clip(self._radius_estimate(), 0.0, 1.0)
+        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
+        return np.concatenate([s, [r_hat], self._last_twist / scale])
+
+    def _extra_info(self, meas: Measurement) -> dict[str, Any]:
+        r_hat = self._radius_estimate()
+        depth = float(meas.s[2]) * min(r_hat, 10.0) if meas.visible else np.nan
+        return {
+            "depths": np.array([self.center_camera()[2]]),
+            "radius": float(self._radius),
+            "radius_estimate": float(r_hat),
+            "centroid_depth": float(np.clip(depth, 0.05, 10.0)) if np.isfinite(depth) else np.nan,
+            "ellipse": self._ellipse.copy(),
+        }

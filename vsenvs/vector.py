@@ -1,0 +1,414 @@
+"""Batched vector environments for the free-flying camera: N copies stepped in one set of numpy operations.
+
+``make_vec("vsenvs/PointDepth-v0", num_envs=256)`` returns a :class:`gymnasium.vector.VectorEnv` whose copies have
+the semantics of ``gym.make("vsenvs/PointDepth-v0", robot="free", ...)`` (the same random draws from the same
+seeds, the same observer, reward, termination and time limit) and the seeding and autoreset of gymnasium's
+``SyncVectorEnv`` (``reset(seed=s)`` seeds copy i with ``s + i``; ``autoreset_mode`` "next_step" by default, or
+"same_step"). The per-copy work is batched: the SE(3) integration of the camera poses, the projection of the
+points, the observer's RK4 sub-steps (each copy keeps its own number of sub-steps, as the single environment
+chooses it), the reward and the observation. Resets draw from each copy's own generator, one copy at a time.
+
+Trajectories equal those of ``SyncVectorEnv`` over ``gym.make(env_id, robot="free", ...)`` for the same seeds and
+actions to within floating-point rounding of batched linear algebra (tests/test_vector.py: 1e-12).
+
+Supported: ``vsenvs/PointDepth-v0`` with ``obs_mode="features"``, ``measurement="projection"``,
+``observer="active-sfm"`` (any ``n_points``, ``dt``, ``pixel_noise``, ``camera``, speed bounds, reward weights,
+``observer_gain``). :func:`to_sb3` adapts the result to stable-baselines3's ``VecEnv``.
+
+Info: ``estimation_error``, ``sigma_min``, ``is_success``, ``visible``, ``time``, ``task_error``, each an (N,) array
+with its ``_key`` mask, as ``SyncVectorEnv`` merges them; with "same_step", ``final_obs`` and ``final_info`` as well.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from vsenvs._checks import check_choice
+from vsenvs.envs.measure import project_points
+from vsenvs.envs.observers import DEFAULT_POINT_ALPHA
+from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
+from vsenvs.estimators.active_sfm import _RATE_STEP, ActiveSfMObserver
+from vsenvs.estimators.sfm_models import PerspectivePointsModel
+from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
+
+__all__ = ["make_vec", "BatchedPointDepthEnv", "to_sb3", "SUPPORTED_ENV_IDS"]
+
+SUPPORTED_ENV_IDS = ("vsenvs/PointDepth-v0",)
+_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+_INFO_KEYS = ("estimation_error", "sigma_min", "is_success", "visible", "time", "task_error")
+
+
+def make_vec(env_id: str, num_envs: int, robot: str = "free", autoreset_mode: str = "next_step",
+             **kwargs: Any) -> BatchedPointDepthEnv:
+    """A batched vector environment of ``num_envs`` copies of ``env_id`` with the free-flying camera.
+
+    Args:
+        env_id: one of :data:`SUPPORTED_ENV_IDS`.
+        num_envs: number of copies (>= 1).
+        robot: must be "free" (the batched integration is that of the free camera).
+        autoreset_mode: "next_step" (gymnasium's default) or "same_step".
+        **kwargs: the environment's arguments, validated by the environment itself.
+    """
+    check_choice("env_id", env_id, SUPPORTED_ENV_IDS)
+    check_choice("robot", robot, ("free",))
+    mode = check_choice("autoreset_mode", autoreset_mode, ("next_step", "same_step"))
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    return BatchedPointDepthEnv(int(num_envs), _MODES[mode], **kwargs)
+
+
+def _exp_se3_batch(xi: np.ndarray) -> np.ndarray:
+    """(B, 4, 4) ``exp_se3`` of (B, 6) twists, with the formulas of :func:`vsenvs.geometry.exp_se3`."""
+    B = xi.shape[0]
+    w = xi[:, 3:]
+    theta2 = np.einsum("bi,bi->b", w, w)
+    small = theta2 < 1e-4
+    t4 = theta2 * theta2
+    theta = np.sqrt(np.where(small, 1.0, theta2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = np.where(small, 1.0 - theta2 / 6.0 + t4 / 120.0, np.sin(theta) / theta)
+        b = np.where(small, 0.5 - theta2 / 24.0 + t4 / 720.0, (1.0 - np.cos(theta)) / theta2)
+        c = np.where(small, 1.0 / 6.0 - theta2 / 120.0 + t4 / 5040.0, (theta - np.sin(theta)) / (theta2 * theta))
+    W = np.zeros((B, 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    W2 = W @ W
+    eye = np.eye(3)
+    M = np.zeros((B, 4, 4))
+    M[:, :3, :3] = eye + a[:, None, None] * W + b[:, None, None] * W2
+    V = eye + b[:, None, None] * W + c[:, None, None] * W2
+    M[:, :3, 3] = (V @ xi[:, :3, None])[:, :, 0]
+    M[:, 3, 3] = 1.0
+    return M
+
+
+def _fast_root(D: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    disc = D * D - 4.0 * lam * lam
+    return np.where(disc >= 0.0, 0.5 * (D + np.sqrt(np.maximum(disc, 0.0))), lam)
+
+
+class BatchedPointDepthEnv(VectorEnv):
+    """``num_envs`` copies of PointDepth-v0 with the free camera, stepped together (see the module docstring)."""
+
+    def __init__(self, num_envs: int, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
+                 **kwargs: Any) -> None:
+        for key, allowed in (("obs_mode", "features"), ("measurement", "projection"), ("observer", "active-sfm")):
+            if key in kwargs:
+                check_choice(key, kwargs[key], (allowed,))
+        # One prototype validates the arguments exactly as gym.make would and resolves every default.
+        proto = PointDepthEnv(robot="free", **kwargs)
+        proto.close()
+        self._proto = proto
+        self.num_envs = num_envs
+        self.autoreset_mode = autoreset_mode
+        self.metadata = {"autoreset_mode": autoreset_mode, **proto.metadata}
+        self.render_mode = None
+        self.single_observation_space = proto.observation_space
+        self.single_action_space = proto.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.max_episode_steps = gym.spec("vsenvs/PointDepth-v0").max_episode_steps
+        self.n_points = proto.n_points
+        self.camera = proto.camera
+        self.dt = proto.dt
+        self.vmax = proto.max_linear_velocity
+        self.wmax = proto.max_angular_velocity
+        self.weights = proto.reward_weights
+        self.alpha = float(proto.observer_gain) if proto.observer_gain is not None else None
+        B, N = num_envs, self.n_points
+        self._rngs: list[np.random.Generator | None] = [None] * B
+        self._wMc = np.repeat(DEFAULT_CAMERA_POSE[None], B, axis=0)
+        self._wP = np.zeros((B, N, 3))
+        self._s = np.zeros((B, N, 2))
+        self._visible = np.ones(B, dtype=bool)
+        self._chi = np.ones((B, N))
+        self._s_hat = np.zeros((B, 2 * N))
+        self._s_prev = np.zeros((B, N, 2))
+        self._twist = np.zeros((B, 6))
+        self._t = np.zeros(B)
+        self._hold = np.zeros(B)
+        self._elapsed = np.zeros(B, dtype=np.int64)
+        self._autoreset = np.zeros(B, dtype=bool)
+        self._observer_params: tuple[float, float, float, float, float, int] | None = None
+        self._model = PerspectivePointsModel(N)
+        self._scale = np.concatenate([np.full(3, self.vmax), np.full(3, self.wmax)])
+        self._low = proto.observation_space.low
+        self._high = proto.observation_space.high
+
+    # ------------------------------------------------------------------ per-copy reset (rare: a Python loop)
+    def _reset_copy(self, i: int, seed: int | None) -> None:
+        if seed is not None or self._rngs[i] is None:
+            self._rngs[i], _ = seeding.np_random(seed)
+        rng = self._rngs[i]
+        n = self.n_points
+        xy = rng.uniform(-0.25, 0.25, size=(n, 2))
+        Z = rng.uniform(0.5, 1.0, size=n)
+        cP = np.column_stack([xy * Z[:, None], Z])
+        wMc = DEFAULT_CAMERA_POSE.copy()
+        self._wMc[i] = wMc
+        self._wP[i] = (wMc[:3, :3] @ cP.T).T + wMc[:3, 3]
+        cPm = (self._wP[i] - wMc[:3, 3]) @ wMc[:3, :3]
+        xy_m, _, visible = project_points(self.camera, cPm, self._proto.pixel_noise, rng, self._proto.border_margin)
+        self._s[i] = xy_m
+        self._visible[i] = visible
+        chi = 1.0 / cPm[:, 2]
+        self._chi[i] = chi * draw_initial_factor(rng, n)
+        self._s_prev[i] = xy_m
+        self._s_hat[i] = xy_m.reshape(-1)
+        self._twist[i] = 0.0
+        self._t[i] = 0.0
+        self._hold[i] = 0.0
+        self._elapsed[i] = 0
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset every copy; ``seed`` an int (copy i gets ``seed + i``), a list of seeds, or None."""
+        if options:
+            raise ValueError("options are not supported by the batched environment; use gym.make for them")
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
+        for i, s in enumerate(seeds):
+            self._reset_copy(i, s)
+        self._autoreset[:] = False
+        obs = self._observation()
+        return obs, self._infos(np.ones(self.num_envs, dtype=bool))
+
+    # ------------------------------------------------------------------ batched step
+    def _observer_settings(self) -> tuple[float, float, float, float, float, int]:
+        if self._observer_params is None:
+            obs = ActiveSfMObserver(self._model, alpha=DEFAULT_POINT_ALPHA if self.alpha is None else self.alpha)
+            self._observer_params = (obs.alpha, obs.damping, obs.d2, obs.d1_min, obs.max_step, obs.max_substeps)
+        return self._observer_params
+
+    def _update_observer(self, active: np.ndarray, s1: np.ndarray, u: np.ndarray) -> None:
+        """RK4 sub-steps of :class:`~vsenvs.estimators.active_sfm.ActiveSfMObserver` for the copies in ``active``."""
+        alpha, damping, d2, d1_min, max_step, max_sub = self._observer_settings()
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            return
+        N, dt = self.n_points, self.dt
+        s0, s1, u = self._s_prev[idx], s1[idx], u[idx]
+        chi, s_hat = self._chi[idx], self._s_hat[idx]
+        sa_ = math.sqrt(alpha)
+
+        def fast_rate(s: np.ndarray) -> np.ndarray:
+            r = s * u[:, None, 2:3] - u[:, None, :2]
+            lam = sa_ * np.sqrt(np.max(np.sum(r * r, axis=2), axis=1))
+            linear = np.maximum(_fast_root(np.maximum(2.0 * damping * lam, d1_min), lam), d2)
+            v = np.sqrt(np.einsum("bi,bi->b", u[:, :3], u[:, :3]))
+            w = np.sqrt(np.einsum("bi,bi->b", u[:, 3:], u[:, 3:]))
+            return linear + 2.0 * v * np.max(np.abs(chi), axis=1) + 2.0 * w
+
+        fast = np.maximum(fast_rate(s0), fast_rate(s1))
+        n = np.maximum(np.maximum(np.ceil(dt * fast / _RATE_STEP), math.ceil(dt / max_step)), 1)
+        n = np.minimum(n, max_sub).astype(np.int64)
+        h = dt / n
+        ds = s1 - s0
+        u_pts = np.repeat(u, N, axis=0)  # one twist per point
+        rhs = self._model._observer_rhs
+        gains = (alpha, damping, d2, d1_min)
+        nf = n.astype(np.float64)
+        hb = h[:, None]
+        for i in range(int(n.max())):
+            live = i < n
+            t0 = (i / nf)[:, None, None]
+            sa = (s0 + t0 * ds).reshape(-1, 2)
+            sm = (s0 + (t0 + (0.5 / nf)[:, None, None]) * ds).reshape(-1, 2)
+            sb = (s0 + (t0 + (1.0 / nf)[:, None, None]) * ds).reshape(-1, 2)
+            sh, ch = s_hat.reshape(-1), chi.reshape(-1)
+            hs, hc = np.repeat(h, 2 * N), np.repeat(h, N)
+            k1s, k1c = rhs(sa, u_pts, sh, ch, gains, None)
+            k2s, k2c = rhs(sm, u_pts, sh + 0.5 * hs * k1s, ch + 0.5 * hc * k1c, gains, None)
+            k3s, k3c = rhs(sm, u_pts, sh + 0.5 * hs * k2s, ch + 0.5 * hc * k2c, gains, None)
+            k4s, k4c = rhs(sb, u_pts, sh + hs * k3s, ch + hc * k3c, gains, None)
+            new_s = s_hat + (hb / 6.0) * (k1s + 2.0 * k2s + 2.0 * k3s + k4s).reshape(-1, 2 * N)
+            new_c = chi + (hb / 6.0) * (k1c + 2.0 * k2c + 2.0 * k3c + k4c).reshape(-1, N)
+            s_hat = np.where(live[:, None], new_s, s_hat)
+            chi = np.where(live[:, None], new_c, chi)
+        if not (np.all(np.isfinite(s_hat)) and np.all(np.isfinite(chi))):
+            raise FloatingPointError("observer state became non-finite; reduce alpha or the velocity")
+        self._s_hat[idx], self._chi[idx] = s_hat, chi
+        self._s_prev[idx] = s1
+
+    def _points_camera(self) -> np.ndarray:
+        R, t = self._wMc[:, :3, :3], self._wMc[:, :3, 3]
+        return (self._wP - t[:, None, :]) @ R
+
+    def _measure(self, copies: np.ndarray) -> None:
+        cam = self.camera
+        cP = self._points_camera()[copies]
+        Z = cP[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            safe = np.where(Z > 0.0, Z, np.nan)
+            xy = cP[..., :2] / safe[..., None]
+        uv = np.stack([cam.cx + cam.fx * xy[..., 0], cam.cy + cam.fy * xy[..., 1]], axis=-1)
+        noise = self._proto.pixel_noise
+        if noise > 0.0:
+            for k, i in enumerate(np.flatnonzero(copies)):
+                uv[k] = uv[k] + self._rngs[i].normal(0.0, noise, size=uv[k].shape)
+        m = self._proto.border_margin
+        u_, v_ = uv[..., 0], uv[..., 1]
+        with np.errstate(invalid="ignore"):
+            inside = ((u_ >= -0.5 + m) & (u_ <= cam.width - 0.5 - m) & (v_ >= -0.5 + m)
+                      & (v_ <= cam.height - 0.5 - m))
+        self._visible[copies] = np.all(Z > 0.0, axis=1) & np.all(inside, axis=1)
+        self._s[copies] = np.stack([(uv[..., 0] - cam.cx) / cam.fx, (uv[..., 1] - cam.cy) / cam.fy], axis=-1)
+
+    def step(self, actions: np.ndarray):
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 6):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 6), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite")
+        a = np.clip(a, -1.0, 1.0)
+        B = self.num_envs
+        rewards = np.zeros(B)
+        terminated = np.zeros(B, dtype=bool)
+        truncated = np.zeros(B, dtype=bool)
+        resetting = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP \
+            else np.zeros(B, dtype=bool)
+        for i in np.flatnonzero(resetting):
+            self._reset_copy(i, None)
+        go = ~resetting
+        # Action -> twist, exactly as VisualServoEnv.action_to_twist.
+        v = a[:, :3] * self.vmax
+        speed = np.sqrt(np.einsum("bi,bi->b", v, v))
+        over = speed > self.vmax
+        v = np.where(over[:, None], v * (self.vmax / np.where(over, speed, 1.0))[:, None], v)
+        u = np.concatenate([v, a[:, 3:] * self.wmax], axis=1)
+        # Free camera: wMc @ exp(u dt), re-orthonormalised.
+        M = self._wMc[go] @ _exp_se3_batch(u[go] * self.dt)
+        U, _, Vt = np.linalg.svd(M[:, :3, :3])
+        M[:, :3, :3] = U @ Vt
+        self._wMc[go] = M
+        self._twist[go] = u[go]
+        self._t[go] += self.dt
+        self._measure(go)
+        self._update_observer(go & self._visible, self._s, self._twist)
+        err, sigma = self._estimation()
+        w = self.weights
+        effort = -w["effort"] * np.einsum("bi,bi->b", a, a) / 6.0
+        vis = -w["visibility"] * np.where(self._visible, 0.0, 1.0)
+        r = ((0 + (-w["estimation"] * np.minimum(err, 2.0))) + (-w["task"] * 0.0)) + effort + vis
+        ok = self._visible & (err < self._proto.estimation_tolerance)
+        self._hold[go] = np.where(ok, self._hold + self.dt, 0.0)[go]
+        success = self._hold >= self._proto.success_hold_time - 1e-9
+        self._elapsed[go] += 1
+        rewards[go] = r[go]
+        terminated[go] = (success | ~self._visible)[go]
+        truncated[go] = (self._elapsed >= self.max_episode_steps)[go]
+        obs = self._observation()
+        infos = self._infos(go, success=success)
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs, final_info = obs.copy(), infos
+            for i in np.flatnonzero(done):
+                self._reset_copy(i, None)
+            # As SyncVectorEnv: a finished copy reports its reset observation and info, the last ones go in final_*.
+            obs = np.where(done[:, None], self._observation(), obs)
+            infos = self._infos(go, success=np.where(done, False, success))
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+            infos["final_info"], infos["_final_info"] = final_info, done.copy()
+        self._autoreset = done
+        return obs, rewards, terminated, truncated, infos
+
+    def _estimation(self) -> tuple[np.ndarray, np.ndarray]:
+        chi = 1.0 / self._points_camera()[..., 2]
+        err = np.mean(np.abs(self._chi - chi) / chi, axis=1)
+        r = self._s * self._twist[:, None, 2:3] - self._twist[:, None, :2]
+        sigma = np.where(self._visible, np.min(np.sum(r * r, axis=2), axis=1), 0.0)
+        return err, sigma
+
+    def _observation(self) -> np.ndarray:
+        s = np.nan_to_num(self._s.reshape(self.num_envs, -1), nan=0.0)
+        chi = self._chi
+        with np.errstate(divide="ignore"):
+            z = np.where(chi > 1e-6, 1.0 / np.maximum(chi, 1e-6), np.inf)
+        f = np.concatenate([s, np.clip(z, 0.0, 5.0), self._twist / self._scale], axis=1).astype(np.float32)
+        return np.clip(f, self._low, self._high)
+
+    def _infos(self, mask: np.ndarray, success: np.ndarray | None = None) -> dict[str, Any]:
+        err, sigma = self._estimation()
+        values = {"estimation_error": err, "sigma_min": sigma,
+                  "is_success": np.zeros(self.num_envs, dtype=bool) if success is None else success.copy(),
+                  "visible": self._visible.copy(), "time": self._t.copy(), "task_error": np.zeros(self.num_envs)}
+        infos: dict[str, Any] = {}
+        for key in _INFO_KEYS:
+            infos[key] = values[key]
+            infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        return infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._proto.close()
+
+
+def to_sb3(venv: BatchedPointDepthEnv):
+    """A stable-baselines3 ``VecEnv`` over a batched environment (made with ``autoreset_mode="same_step"``).
+
+    SB3 resets finished copies within the step and expects their last observation in
+    ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``; this adapter provides both.
+    """
+    from stable_baselines3.common.vec_env import VecEnv
+
+    if venv.autoreset_mode != AutoresetMode.SAME_STEP:
+        raise ValueError("to_sb3 needs a batched env made with autoreset_mode='same_step'")
+
+    class _Adapter(VecEnv):
+        def __init__(self) -> None:
+            super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+            self._actions: np.ndarray | None = None
+            self._seed: int | None = None
+
+        def reset(self) -> np.ndarray:
+            obs, _ = venv.reset(seed=self._seed)
+            self._seed = None
+            return obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = np.asarray(actions)
+
+        def step_wait(self):
+            obs, rewards, terminated, truncated, infos = venv.step(self._actions)
+            dones = terminated | truncated
+            out = []
+            for i in range(venv.num_envs):
+                info = {"is_success": bool(infos["is_success"][i]),
+                        "estimation_error": float(infos["estimation_error"][i]),
+                        "TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
+                if dones[i]:
+                    info["terminal_observation"] = infos["final_obs"][i]
+                out.append(info)
+            return obs, rewards.astype(np.float32), dones, out
+
+        def seed(self, seed: int | None = None):
+            self._seed = seed
+            return [None if seed is None else seed + i for i in range(venv.num_envs)]
+
+        def close(self) -> None:
+            venv.close()
+
+        def get_attr(self, attr_name: str, indices=None):
+            return [getattr(venv, attr_name)] * len(self._get_indices(indices))
+
+        def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+            setattr(venv, attr_name, value)
+
+        def env_method(self, method_name: str, *args: Any, indices=None, **kwargs: Any):
+            raise AttributeError(f"the batched environment has no per-copy method {method_name!r}")
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False] * len(self._get_indices(indices))
+
+    return _Adapter()
