@@ -105,8 +105,10 @@ class IBVSPolicy(BaselinePolicy):
         interaction: ``"current"`` L(s, Z), ``"desired"`` L(s*, Z*) or ``"mean"`` (L + L*)/2.
         depth: ``"estimated"`` (default; ``"desired"`` with ``interaction="desired"``), ``"true"`` (oracle),
             ``"desired"`` or ``"constant"`` (see :class:`PointTask`).
-        gain: constant gain lambda (1/s) or ViSP's adaptive gain ``(l0, linf, slope0)``, evaluated at
-            ``||L^+ e||_inf``.
+        gain: constant gain lambda (1/s; default 1.0) or ViSP's adaptive gain ``(l0, linf, slope0)``, evaluated
+            at ``||L^+ e||_inf``. With lambda = 1 the default IBVSReach episode (10 s) leaves room for the
+            exponential decay from ``||e|| ~ 0.3`` to the 0.005 tolerance; lambda = 0.5 (ViSP's tutorials) needs
+            about 8 s and times out in 16 % of the Panda episodes.
         constant_depth: depth (m) used with ``depth="constant"``.
     """
 
@@ -114,7 +116,7 @@ class IBVSPolicy(BaselinePolicy):
     supported_envs = REACH_ENVS
 
     def __init__(self, env: Any, interaction: str = "current", depth: str | None = None,
-                 gain: float | Sequence[float] = 0.5, constant_depth: float | None = None) -> None:
+                 gain: float | Sequence[float] = 1.0, constant_depth: float | None = None) -> None:
         super().__init__(env, **self.non_default(locals()))
         self.task = PointTask(interaction, depth, constant_depth)
         self.gain = laws.make_gain(gain)
@@ -137,7 +139,7 @@ class PBVSPolicy(BaselinePolicy):
 
     Args:
         pose: ``"true"`` (oracle; info["cMo"], info["cdMo"]) or ``"estimated"``.
-        gain: constant gain (1/s) or ``(l0, linf, slope0)``.
+        gain: constant gain (1/s; default 1.0) or ``(l0, linf, slope0)``.
         form: ``"cdtc"`` (s = (c*tc, theta u): straight camera path) or ``"cto"`` (s = (cto, theta u): the target
             origin moves on a straight line in the image).
     """
@@ -145,7 +147,7 @@ class PBVSPolicy(BaselinePolicy):
     name = "pbvs"
     supported_envs = REACH_ENVS
 
-    def __init__(self, env: Any, pose: str = "true", gain: float | Sequence[float] = 0.5, form: str = "cdtc") -> None:
+    def __init__(self, env: Any, pose: str = "true", gain: float | Sequence[float] = 1.0, form: str = "cdtc") -> None:
         super().__init__(env, **self.non_default(locals()))
         self.pose = choice("pose", pose, POSE_SOURCES)
         self.form = str(check_choice("form", form, laws.PBVS_FORMS))

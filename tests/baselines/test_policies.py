@@ -238,7 +238,9 @@ def test_ibvs_active_excites_more_than_ibvs_and_converges() -> None:
     for seed in range(4):
         policy = make_baseline("ibvs-active", env)
         active, _ = run(env, policy, seed, 250)
-        ibvs, _ = run(env, make_baseline("ibvs", env), seed, 250)
+        # IBVS at a task speed comparable to the second-order law's (kp = 1, critically damped: ||e|| decays as
+        # (1 + t) e^-t, about a first-order decay at lambda = 0.5), so that both spend as long near the start.
+        ibvs, _ = run(env, make_baseline("ibvs", env, gain=0.5), seed, 250)
         sig_a.append(np.mean([i["sigma_min"] for i in active[:50]]))
         sig_i.append(np.mean([i["sigma_min"] for i in ibvs[:50]]))
         est_a.append(active[50]["estimation_error"])

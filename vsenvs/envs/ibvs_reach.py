@@ -53,7 +53,8 @@ class IBVSReachEnv(PointDepthEnv):
 
     ``cMo`` is ``cdMo`` displaced by a translation uniform in [-0.1, 0.1]^2 x [-0.1, 0.25] m and a rotation of
     angle uniform in [0, 30] degrees about a uniform random axis (redrawn until all points are 20 px inside the
-    image). Initial depth estimates: one common value for the four points, the true mean depth times a factor
+    image and the goal camera pose is reachable by the arm with every joint 0.15 rad inside its range).
+    Initial depth estimates: one common value for the four points, the true mean depth times a factor
     log-uniform in [1/2, 1/1.25] U [1.25, 2] (a fronto-parallel guess at the wrong distance).
     ``reset(options=...)`` accepts ``"cMo"`` (initial pose of the target in the camera frame), ``"cdMo"`` (desired
     pose), ``"points"`` ((N, 3) target-frame points) and ``"initial_depths"`` ((N,) m).
@@ -98,8 +99,12 @@ class IBVSReachEnv(PointDepthEnv):
             cMo[:3, :3] = exp_so3(axis * angle) @ cdMo[:3, :3]
             cMo[:3, 3] = cdMo[:3, 3] + t
             cP = (cMo[:3, :3] @ self.model_points.T).T + cMo[:3, 3]
-            if np.all(cP[:, 2] > 0.1) and np.all(self.camera.project(cP).in_image) and np.all(
-                    self.camera.in_image(self.camera.project(cP).pixels, margin=20.0)):
+            proj = self.camera.project(cP)
+            if not (np.all(cP[:, 2] > 0.1) and np.all(self.camera.in_image(proj.pixels, margin=20.0))):
+                continue
+            # The goal camera pose wMc* = wMc cMo cdMo^-1 must be reachable by the arm with joint margin.
+            wMc_goal = self.robot.camera_pose() @ cMo @ inverse(cdMo)
+            if self.robot.can_reach(wMc_goal):
                 return cMo
         raise RuntimeError("could not draw a visible initial pose in 1000 tries")
 

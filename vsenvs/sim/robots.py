@@ -224,6 +224,11 @@ class FreeCamera:
         """(6, 6) identity."""
         return np.eye(6)
 
+    def can_reach(self, wMc: np.ndarray, margin: float = 0.15, iterations: int = 200) -> bool:
+        """Always True: the free camera reaches every pose."""
+        check_pose("wMc", wMc)
+        return True
+
     def apply_camera_twist(self, u: np.ndarray, dt: float) -> TwistResult:
         """Move with the constant twist ``u`` (camera frame) for ``dt`` s exactly; applied == u, ratio 1."""
         u, dt = _check_twist(u, dt)
@@ -503,6 +508,28 @@ class PandaRobot:
                 q, _ = self._sim.joint_states(self._name, self._joints)
                 M = self._sim.link_pose(self._name, _PANDA_HAND_LINK) @ self._eMc
                 J = self._jacobian(q, M)
+
+    def can_reach(self, wMc: np.ndarray, margin: float = 0.15, iterations: int = 200) -> bool:
+        """Whether the camera pose ``wMc`` is reachable with every joint at least ``margin`` rad inside its range.
+
+        Damped Newton iterations from the current joints on the numpy kinematics (no change to the arm's state);
+        environments use it to draw only goals the arm can reach from where it starts.
+        """
+        target = check_pose("wMc", wMc)
+        margin = float(margin)
+        lo, hi = self.lower + margin, self.upper - margin
+        q = np.clip(self._q, lo, hi)
+        for _ in range(iterations):
+            M, J = self._kinematics.camera_pose_and_jacobian(q)
+            e = _log(_inv(M) @ target)
+            if float(np.linalg.norm(e)) < 1e-6:
+                return True
+            norm = float(np.linalg.norm(e))
+            if norm > 0.2:
+                e = e * (0.2 / norm)
+            dq, _, _, _ = self._plan(q, J, e, None)
+            q = np.clip(q + dq, lo, hi)
+        return False
 
     def _inverse_kinematics(self, target: np.ndarray, iterations: int = 300) -> np.ndarray:
         """Joint positions whose camera pose is ``target``, by damped Newton steps from home within the limits."""
