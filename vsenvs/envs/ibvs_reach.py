@@ -166,9 +166,48 @@ class IBVSReachEnv(PointDepthEnv):
 class ActiveIBVSEnv(IBVSReachEnv):
     """Reach the visual goal of IBVSReach **and** finish with an accurate depth estimate.
 
-    The same scene, observation and action as :class:`IBVSReachEnv`; the reward weighs the task and the
-    estimation terms equally (w_t = w_e = 1), and success needs both ``||s - s*|| < 0.005`` and the relative
-    inverse-depth error below 2 %, held together for 0.2 s. Truncation: 250 steps (10 s).
+    ## Description
+
+    The scene of :class:`IBVSReachEnv` (4 points, desired image s* at ``cdMo``, depths unknown and estimated on
+    line by the active-SfM observer or the EKF), but the goal is twofold: the camera must reach s* and, by then,
+    have moved so that the observer's depths are accurate. A law that goes straight to the goal leaves the depths
+    poorly excited near convergence; the task rewards trading a little path for observability (Spica, Robuffo
+    Giordano, Chaumette, IJRR 2017).
+
+    ## Action space
+
+    ``Box(-1, 1, (6,), float32)``: camera twist (v, w) in the camera frame, linear first; v scaled by
+    ``max_linear_velocity`` (default 0.25 m/s) and limited in norm to it, w by ``max_angular_velocity`` (default
+    1.0 rad/s) per component.
+
+    ## Observation space (``obs_mode="features"``)
+
+    | index | meaning | unit | range |
+    |---|---|---|---|
+    | 0 .. 7 | measured normalized image points s = (x1, y1, ..., x4, y4) | - | [-2, 2] |
+    | 8 .. 15 | error s - s* | - | [-4, 4] |
+    | 16 .. 19 | estimated depths Z-hat_k | m | [0, 5] |
+    | 20 .. 25 | the twist applied during the last step, divided by the action scale | - | [-1, 1] |
+
+    ## Rewards
+
+    ``task = -w_t min(||s - s*||, 2)``, ``estimation = -w_e min(e, 2)`` (mean relative inverse-depth error),
+    ``effort = -w_u |a|^2 / 6``, ``visibility = -w_v`` when a point is lost. Defaults: w_t = w_e = 1 (equal weight),
+    w_u = 0.01, w_v = 1.
+
+    ## Starting state
+
+    As :class:`IBVSReachEnv` (same draws from the same seed; ``reset(options=...)`` accepts ``"cMo"``, ``"cdMo"``,
+    ``"points"`` and ``"initial_depths"``).
+
+    ## Episode end
+
+    Success: ``||s - s*|| < 0.005`` and the relative inverse-depth error below 2 %, both held for 0.2 s.
+    Failure: a point leaves the image. Truncation: 250 steps (10 s).
+
+    ## Arguments
+
+    The common arguments (``dt`` = 0.04 s), plus ``observer`` ("active-sfm" or "ekf") and ``observer_gain``.
 
     ## Version history
 

@@ -1,0 +1,60 @@
+"""Print the README's environment section from the environments' docstrings (the README must quote them).
+
+    python tools/env_tables.py > /tmp/envs.md   # then paste between the markers of README.md
+
+tests/test_readme.py checks that every environment's observation table and reward text appear in README.md.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import textwrap
+
+import gymnasium as gym
+
+import vsenvs
+from baselines import default_baselines
+
+ESTIMATED = {
+    "PointDepth": "1/Z of each point",
+    "SphereRadius": "1/R",
+    "CylinderRadius": "1/R",
+    "PlaneStructure": "plane (A, B, C), 1/Z = Ax + By + C",
+    "IBVSReach": "1/Z of the 4 points",
+    "ActiveIBVS": "1/Z of the 4 points",
+    "VisualInertialCalib": "gyro and accelerometer biases, camera-to-IMU rotation",
+}
+SECTIONS = ("Action space", "Observation space", "Rewards", "Starting state", "Episode end")
+
+
+def env_doc(env_id: str) -> str:
+    """The dedented docstring of the class registered under ``env_id``."""
+    module, cls = gym.spec(env_id).entry_point.split(":")
+    return textwrap.dedent("    " + getattr(importlib.import_module(module), cls).__doc__.strip())
+
+
+def doc_sections(doc: str) -> dict[str, str]:
+    """``{title: body}`` of the ``## title`` sections of a docstring."""
+    return {k: v.strip() for k, v in re.findall(r"^## (.+?)\n(.*?)(?=^## |\Z)", doc, re.M | re.S)}
+
+
+def main() -> None:
+    out = ["| id | the agent must | estimated | steps | baselines |", "|---|---|---|---:|---|"]
+    for env_id in vsenvs.ENV_IDS:
+        first = env_doc(env_id).splitlines()[0].strip()
+        family = env_id.split("/")[1].split("-")[0]
+        specs = ", ".join(f"`{b}`" for b in default_baselines(env_id))
+        out.append(f"| `{env_id}` | {first} | {ESTIMATED[family]} | {gym.spec(env_id).max_episode_steps} | {specs} |")
+    out.append("")
+    for env_id in vsenvs.ENV_IDS:
+        doc = env_doc(env_id)
+        out += [f"### `{env_id}`", "", doc.splitlines()[0].strip(), ""]
+        for title, body in doc_sections(doc).items():
+            if title.startswith(SECTIONS):
+                out += [f"**{title}.**", "", body, ""]
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    main()
