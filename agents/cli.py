@@ -3,6 +3,17 @@
 Subcommands:
 
 * ``vsenvs list``: the registered environments and the analytic baselines, one line each.
+* ``vsenvs bench --env ID --policies SPECS --episodes N --seed S --out DIR [--env-kwargs k=v ...]``: run trained
+  models and baselines on the same seeded episodes and write the report (:mod:`agents.report`) into DIR.
+  Policies: ``--policies "active-sfm;ibvs:interaction=mean,gain=0.5;ppo:runs/x/model.zip"`` (``;`` separates
+  policies), or commas when there is no ``;`` (a ``key=value`` piece continues the spec before it:
+  ``--policies active-sfm,ibvs:interaction=mean,depth=true`` is two policies), or one ``--policy SPEC`` per
+  policy. Without any, the env's default baselines plus ``random``.
+* ``vsenvs report DIR``: re-render DIR's report from its results.json.
+* ``vsenvs record --env ID --policy SPEC --seed S --out episode.gif``: one episode, the camera's view with the
+  features drawn next to an external view of the arm (.gif, or .mp4 when an encoder is available).
+* ``vsenvs speed``: throughput of every environment side by side with references (:mod:`agents.speed`).
+* ``vsenvs train ...``: the same as ``python train.py ...``.
 """
 
 from __future__ import annotations
@@ -11,7 +22,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "policy_specs"]
 
 
 def _first_line(text: str | None) -> str:
@@ -32,17 +43,101 @@ def cmd_list(args: argparse.Namespace) -> int:
     for env_id in vsenvs.ENV_IDS:
         spec = gym.spec(env_id)
         entry = spec.entry_point
-        doc = ""
         if not isinstance(entry, str):
             doc = _first_line(entry.__doc__)
         else:
             module_name, _, cls_name = entry.partition(":")
-            module = __import__(module_name, fromlist=[cls_name])
-            doc = _first_line(getattr(module, cls_name).__doc__)
+            try:
+                module = __import__(module_name, fromlist=[cls_name])
+                doc = _first_line(getattr(module, cls_name).__doc__)
+            except ModuleNotFoundError:
+                doc = "(not available yet: its module is missing)"
         print(f"  {env_id:<32} {doc}")
     print("Baselines:")
     for name in baselines.BASELINES:
         print(f"  {name:<32} {baselines.describe(name)}")
+    return 0
+
+
+def policy_specs(policies: str | None, policy: Sequence[str] | None) -> list[str]:
+    """The policy specs of ``--policies`` (split by :func:`agents.policies.split_policy_list`) followed by the
+    repeated ``--policy`` values (taken whole)."""
+    from agents.policies import split_policy_list
+
+    specs = split_policy_list(policies) if policies else []
+    specs += [p.strip() for p in (policy or []) if p.strip()]
+    return specs
+
+
+def _env_kwargs(pairs: Sequence[str] | None) -> dict:
+    from agents.config import parse_key_values
+
+    return parse_key_values(pairs, name="--env-kwargs")
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Evaluate the policies and write the report."""
+    import shlex
+
+    import baselines
+    from agents.evaluate import evaluate
+    from agents.report import _md_table, _table_rows, summarize, write_report
+
+    specs = policy_specs(args.policies, args.policy)
+    if not specs:
+        specs = list(baselines.default_baselines(args.env))
+        if "random" not in [baselines.parse_spec(s)[0] for s in specs]:
+            specs.append("random")
+    command = shlex.join(["vsenvs", *args.argv])
+    results = evaluate(args.env, specs, episodes=args.episodes, seed=args.seed, env_kwargs=_env_kwargs(args.env_kwargs),
+                       progress=not args.no_progress, command=command)
+    out = write_report(results, args.out)
+    header, rows, _ = _table_rows(results, summarize(results))
+    print(_md_table(header, rows))
+    print(f"report: {out / 'report.md'}, {out / 'report.html'}, {out / 'results.json'}, {out / 'episodes.csv'}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Re-render a report folder from its results.json."""
+    from agents.report import render_report
+
+    out = render_report(args.dir)
+    print(f"report: {out / 'report.md'}, {out / 'report.html'}")
+    return 0
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """Record one episode."""
+    from agents.record import record_episode
+
+    info = record_episode(args.env, args.policy, args.seed, args.out, env_kwargs=_env_kwargs(args.env_kwargs),
+                          fps=args.fps, max_steps=args.max_steps, scale=args.scale, every=args.every)
+    m = info["metrics"]
+    print(f"{info['path']}: {info['frames']} frames, {info['steps']} steps, return {m['return']:.3f}, "
+          f"success {bool(m['success'])}")
+    return 0
+
+
+def speed_main(argv: Sequence[str]) -> int:
+    """``vsenvs speed``: the options are generated from :class:`agents.speed.SpeedConfig`; prints the table of
+    :func:`agents.speed.format_table` and, with ``--json PATH``, writes the measurements."""
+    from agents import speed
+    from agents.config import add_dataclass_arguments, dataclass_from_namespace
+
+    parser = argparse.ArgumentParser(prog="vsenvs speed", description=_first_line(speed.__doc__))
+    add_dataclass_arguments(parser, speed.SpeedConfig)
+    parser.add_argument("--json", default=None, metavar="PATH", help="also write the measurements as JSON")
+    ns = parser.parse_args(list(argv))
+    try:
+        config = dataclass_from_namespace(speed.SpeedConfig, argparse.Namespace(
+            **{k: v for k, v in vars(ns).items() if k != "json"}))
+        report = speed.run_speed(config, progress=lambda msg: print(msg, file=sys.stderr))
+    except ValueError as exc:
+        parser.exit(2, f"vsenvs speed: error: {exc}\n")
+    print(speed.format_table(report))
+    if ns.json:
+        speed.write_json(report, ns.json)
     return 0
 
 
@@ -55,17 +150,69 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p_list = sub.add_parser("list", help="list the registered environments and baselines")
     p_list.set_defaults(func=cmd_list)
+
+    p_bench = sub.add_parser(
+        "bench", help="evaluate models and baselines on the same seeded episodes and write a report",
+        description="Run trained models (ppo:/sac:/td3:<model.zip>) and baselines on episodes reset(seed=S+i), "
+                    "i < N, and write report.md, report.html, results.json and episodes.csv into --out.")
+    p_bench.add_argument("--env", required=True, help="environment id (vsenvs list)")
+    p_bench.add_argument("--policies", default=None,
+                         help="policy specs separated by ';' (or by ',' when there is no ';': a key=value piece "
+                              "continues the spec before it); default: the env's baselines plus random")
+    p_bench.add_argument("--policy", action="append", default=None, metavar="SPEC",
+                         help="one policy spec, taken whole (repeatable)")
+    p_bench.add_argument("--episodes", type=int, default=20, help="episodes per policy (default: 20)")
+    p_bench.add_argument("--seed", type=int, default=1000, help="seed of episode 0 (default: 1000)")
+    p_bench.add_argument("--out", required=True, help="report folder (replaced atomically)")
+    p_bench.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE",
+                         help="environment arguments, values parsed as YAML (robot=free dt=0.02)")
+    p_bench.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_bench.set_defaults(func=cmd_bench)
+
+    p_report = sub.add_parser("report", help="re-render a report folder from its results.json")
+    p_report.add_argument("dir", help="report folder holding results.json")
+    p_report.set_defaults(func=cmd_report)
+
+    p_record = sub.add_parser("record", help="record one episode (camera view with features + external view)")
+    p_record.add_argument("--env", required=True, help="environment id")
+    p_record.add_argument("--policy", required=True, help="policy spec (a baseline or <algo>:<model.zip>)")
+    p_record.add_argument("--seed", type=int, default=0, help="reset seed (default: 0)")
+    p_record.add_argument("--out", required=True, help="output file, .gif (or .mp4 when an encoder is available)")
+    p_record.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE", help="environment arguments")
+    p_record.add_argument("--fps", type=float, default=None, help="frames per second (default: real time)")
+    p_record.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
+    p_record.add_argument("--scale", type=float, default=0.5, help="view size relative to the env camera (0.5)")
+    p_record.add_argument("--every", type=int, default=1, help="keep one frame every this many steps (1)")
+    p_record.set_defaults(func=cmd_record)
+
+    sub.add_parser("speed", help="throughput of every environment side by side with references (see vsenvs speed "
+                   "--help)", add_help=False)
+
+    sub.add_parser("train", help="train an agent and report it (the options of train.py; see vsenvs train --help)",
+                   add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``vsenvs`` console script."""
+    """Entry point of the ``vsenvs`` console script. Invalid arguments exit with status 2 and a message."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["train"]:
+        from agents.train import main as train_main
+
+        return train_main(argv[1:], prog="vsenvs train")
+    if argv[:1] == ["speed"]:
+        return speed_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = argv
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 0
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except ValueError as exc:
+        parser.exit(2, f"vsenvs {args.command}: error: {exc}\n")
+    return 1
 
 
 if __name__ == "__main__":

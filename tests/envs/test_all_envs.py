@@ -132,3 +132,14 @@ def test_close_twice_and_no_client_leak() -> None:
         env.close()
     gc.collect()
     assert connected() == start
+
+
+@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+def test_render_rgb_array_is_the_camera_view(env_id: str) -> None:
+    env = _make(env_id, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    cam = env.unwrapped.camera
+    assert frame.shape == (cam.height, cam.width, 3) and frame.dtype == np.uint8
+    assert frame.min() < 200  # the target is in view: not a blank image
+    env.close()

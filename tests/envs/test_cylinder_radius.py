@@ -260,8 +260,9 @@ def test_image_and_projection_limb_lines_agree_within_a_pixel() -> None:
         for k in range(2):
             chord = line_chord(ip["lines"][2 * k], ip["lines"][2 * k + 1], cam)
             gaps = [np.max(_line_distance_px(cam, ii["lines"][2 * j: 2 * j + 2], chord)) for j in range(2)]
-            assert min(gaps) < 1.0
-        assert np.degrees(np.arccos(min(1.0, ii["features"][3:] @ ip["features"][3:]))) < 2.0
+            # The cylinder is drawn as a 58-sided prism whose limbs are within 0.1 % of R from the axis.
+            assert min(gaps) < 0.2
+        assert np.degrees(np.arccos(min(1.0, ii["features"][3:] @ ip["features"][3:]))) < 0.2
     env_p.close()
     env_i.close()
 

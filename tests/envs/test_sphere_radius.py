@@ -260,15 +260,13 @@ def test_image_and_projection_centroids_agree_within_a_pixel() -> None:
 
 
 def test_image_size_is_within_the_renderer_tessellation() -> None:
-    """TinyRenderer draws the sphere as the convex hull of 42 of its points: the outline is 3 to 4 % small, so
-    |s| is measured 3 to 4 % large; never more than 5 %, never smaller than the sphere."""
+    """The sphere is drawn as a geodesic mesh whose outline is within 0.1 % of the sphere's in every view: |s|
+    measured from the image agrees with the projection to the pixel quantisation of the blob (under 1 %)."""
     for ip, ii in _image_vs_projection(range(4)):
         ratio = np.linalg.norm(ii["features"]) / np.linalg.norm(ip["features"])
-        assert 1.0 < ratio < 1.05
+        assert abs(ratio - 1.0) < 0.01
 
 
-@pytest.mark.xfail(strict=True, reason="Simulation.add_sphere renders PyBullet's 42-vertex hull (outline 3-4 % "
-                                       "small); passes once the sphere is drawn as a finely tessellated mesh")
 def test_image_and_projection_ellipse_axes_agree_within_a_pixel() -> None:
     cam = PinholeCamera.default()
     F = np.diag([cam.fx, cam.fy])
@@ -286,7 +284,7 @@ def test_losing_the_sphere_terminates_with_failure() -> None:
         if term:
             break
     assert term and not info["visible"] and not info["is_success"]
-    assert info["reward_terms"]["visibility"] == -1.0
+    assert info["reward_terms"]["visibility"] == -env.unwrapped.reward_weights["visibility"] == -50.0
     assert info["sigma_min"] == 0.0
     env.close()
 

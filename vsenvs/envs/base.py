@@ -85,7 +85,7 @@ class VisualServoEnv(gym.Env):
     #: names of the reward terms, in the order they are summed.
     reward_term_names: ClassVar[tuple[str, ...]] = ("estimation", "task", "effort", "visibility")
     default_reward_weights: ClassVar[dict[str, float]] = {"estimation": 1.0, "task": 0.0, "effort": 0.01,
-                                                          "visibility": 1.0}
+                                                          "visibility": 50.0}
     default_dt: ClassVar[float] = 0.04
     default_max_linear_velocity: ClassVar[float] = 0.1
     default_max_angular_velocity: ClassVar[float] = 0.5

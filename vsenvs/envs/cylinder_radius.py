@@ -146,9 +146,9 @@ class CylinderRadiusEnv(VisualServoEnv):
     :func:`vsenvs.envs.measure.mask_edge_points`) farther than 4 pixels from the image border are split by the
     side of the band's principal axis (from the mask's moments) and ``cv2.fitLine`` gives each limb (rejected when
     it is more than 20 degrees from that axis: the detection then fails and the cylinder is lost). In both cases
-    s and a are recovered from the two lines. PyBullet's TinyRenderer draws the cylinder as a polyhedron (the hull
-    of 42 support points of a 32-sided prism, with a 1 mm margin), whose limbs are up to about 1 px off: the image
-    measurement sees |s| 0 to 3 % too small (R-hat up to 3 % too large). The cylinder is visible when both limbs
+    s and a are recovered from the two lines. The cylinder is rendered as a 58-sided prism whose mean limb distance
+    is exactly R (:func:`vsenvs.sim.meshes.cylinder_mesh`; every limb within 0.1 % of R, measured under 0.07 px at
+    640 x 480). The cylinder is visible when both limbs
     cross the image (2-pixel margin) over at least 40 pixels, every point of these chords sees the cylinder between
     its caps, and no part of either cap is in the image.
 
@@ -156,7 +156,9 @@ class CylinderRadiusEnv(VisualServoEnv):
 
     ``reward = sum(info["reward_terms"].values())`` with ``estimation = -w_e min(e, 2)``, e = |chi-hat - chi| / chi;
     ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when the cylinder is not visible. Defaults w_e = 1,
-    w_u = 0.01, w_v = 1.
+    w_u = 0.01, w_v = 50 (losing the
+    target must cost more than estimating: at w_v = 1 a policy that pushes the target out of view in a few steps
+    earns more than one that estimates, and PPO learns exactly that).
 
     ## Starting state
 

@@ -47,7 +47,9 @@ class IBVSReachEnv(PointDepthEnv):
 
     ``task = -w_t min(||s - s*||, 2)`` (stacked normalized coordinates), ``estimation = -w_e min(e, 2)`` (mean
     relative inverse-depth error), ``effort = -w_u |a|^2 / 6``, ``visibility = -w_v`` when a point is lost.
-    Defaults: w_t = 1, w_e = 0.1, w_u = 0.01, w_v = 1.
+    Defaults: w_t = 1, w_e = 0.1, w_u = 0.01, w_v = 50 (losing the
+    target must cost more than estimating: at w_v = 1 a policy that pushes the target out of view in a few steps
+    earns more than one that estimates, and PPO learns exactly that).
 
     ## Starting state
 
@@ -73,7 +75,7 @@ class IBVSReachEnv(PointDepthEnv):
     """
 
     default_reward_weights: ClassVar[dict[str, float]] = {"estimation": 0.1, "task": 1.0, "effort": 0.01,
-                                                          "visibility": 1.0}
+                                                          "visibility": 50.0}
     default_max_linear_velocity: ClassVar[float] = 0.25
     default_max_angular_velocity: ClassVar[float] = 1.0
     #: True for ActiveIBVS: success needs the estimate converged as well.
@@ -193,7 +195,7 @@ class ActiveIBVSEnv(IBVSReachEnv):
 
     ``task = -w_t min(||s - s*||, 2)``, ``estimation = -w_e min(e, 2)`` (mean relative inverse-depth error),
     ``effort = -w_u |a|^2 / 6``, ``visibility = -w_v`` when a point is lost. Defaults: w_t = w_e = 1 (equal weight),
-    w_u = 0.01, w_v = 1.
+    w_u = 0.01, w_v = 50 (as in IBVSReach).
 
     ## Starting state
 
@@ -215,5 +217,5 @@ class ActiveIBVSEnv(IBVSReachEnv):
     """
 
     default_reward_weights: ClassVar[dict[str, float]] = {"estimation": 1.0, "task": 1.0, "effort": 0.01,
-                                                          "visibility": 1.0}
+                                                          "visibility": 50.0}
     needs_estimate: ClassVar[bool] = True

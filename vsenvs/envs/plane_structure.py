@@ -99,7 +99,9 @@ class PlaneStructureEnv(VisualServoEnv):
 
     ``reward = sum(info["reward_terms"].values())`` with ``estimation = -w_e min(e, 2)``,
     e = ||chi-hat - chi|| / ||chi|| for chi = (A, B, C); ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when
-    a point is lost. Defaults w_e = 1, w_u = 0.01, w_v = 1.
+    a point is lost. Defaults w_e = 1, w_u = 0.01, w_v = 50 (losing the
+    target must cost more than estimating: at w_v = 1 a policy that pushes the target out of view in a few steps
+    earns more than one that estimates, and PPO learns exactly that).
 
     ## Starting state
 

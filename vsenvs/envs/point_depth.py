@@ -53,7 +53,9 @@ class PointDepthEnv(VisualServoEnv):
 
     ``reward = sum(info["reward_terms"].values())`` with
     ``estimation = -w_e min(e, 2)``, e = mean_k |chi-hat_k - chi_k| / chi_k (relative inverse-depth error);
-    ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when a point is lost. Defaults w_e = 1, w_u = 0.01, w_v = 1.
+    ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when a point is lost. Defaults w_e = 1, w_u = 0.01,
+    w_v = 50 (losing the target must cost more than estimating: at w_v = 1 a policy that pushes the target out of
+    view in a few steps earns more than one that estimates, and PPO learns exactly that).
 
     ## Starting state
 

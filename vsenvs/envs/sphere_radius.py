@@ -102,9 +102,10 @@ class SphereRadiusEnv(VisualServoEnv):
     scale (:func:`perturb_ellipse`), then s is recovered from the noisy ellipse. ``measurement="image"``: the sphere
     (blue) is segmented in the image rendered at the camera's size (:func:`vsenvs.envs.measure.marker_mask`), its
     ``cv2.moments`` give the ellipse (n = mu / a; without the 1/12 pixel^2 term, which biases the moments of a
-    rasterised region: :func:`vsenvs.envs.measure.ellipse_from_mask`) and s is recovered from it. PyBullet's
-    TinyRenderer draws the sphere as the convex hull of 42 points of it, whose outline is 3 to 4 % smaller than the
-    sphere's: the image measurement sees s 3 to 4 % too large, hence R-hat 3 to 4 % too small. The sphere is
+    rasterised region: :func:`vsenvs.envs.measure.ellipse_from_mask`) and s is recovered from it. The sphere is
+    rendered as an icosphere scaled to the sphere's area (:func:`vsenvs.sim.meshes.sphere_mesh`): its outline is
+    within 0.1 % of the sphere's in every view and sizes from image moments are unbiased (measured: semi-axes
+    within 0.1 px at 640 x 480, |s| within 0.22 %). The sphere is
     visible when its whole ellipse is inside the image by 2 pixels (and, for image measurement, the blob does not
     touch that border).
 
@@ -112,7 +113,9 @@ class SphereRadiusEnv(VisualServoEnv):
 
     ``reward = sum(info["reward_terms"].values())`` with ``estimation = -w_e min(e, 2)``, e = |chi-hat - chi| / chi
     (relative error of 1/R); ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when the sphere is not (entirely)
-    visible. Defaults w_e = 1, w_u = 0.01, w_v = 1.
+    visible. Defaults w_e = 1, w_u = 0.01, w_v = 50 (losing the
+    target must cost more than estimating: at w_v = 1 a policy that pushes the target out of view in a few steps
+    earns more than one that estimates, and PPO learns exactly that).
 
     ## Starting state
 

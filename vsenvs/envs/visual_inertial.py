@@ -73,7 +73,8 @@ class VisualInertialCalibEnv(VisualServoEnv):
     ``rotation = -w_r min(e_R, 2)``, ``gyro_bias = -w_g min(e_g, 2)``, ``accel_bias = -w_a min(e_a, 2)`` with the
     normalised errors e_R = (R^B_C error in degrees) / 5, e_g = |b_g-hat - b_g| / (sqrt(3) gyro_bias_std),
     e_a = |b_a-hat - b_a| / (sqrt(3) accel_bias_std); ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when a disc
-    is lost. Defaults w_r = w_g = w_a = 1, w_u = 0.01, w_v = 1. ``info["estimation_error"] = max(e_R, e_g, e_a)``;
+    is lost. Defaults w_r = w_g = w_a = 1, w_u = 0.01, w_v = 50 (losing the target must cost more than
+    estimating, or a policy learns to end episodes early). ``info["estimation_error"] = max(e_R, e_g, e_a)``;
     ``info["rotation_error_deg"]``, ``info["gyro_bias_error"]``, ``info["accel_bias_error"]`` give the raw errors.
     ``info["sigma_min"]`` is the observer's excitation estimate delta (rad^2/s^5).
 
@@ -101,7 +102,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
     reward_term_names: ClassVar[tuple[str, ...]] = ("rotation", "gyro_bias", "accel_bias", "effort", "visibility")
     default_reward_weights: ClassVar[dict[str, float]] = {"rotation": 1.0, "gyro_bias": 1.0, "accel_bias": 1.0,
-                                                          "effort": 0.01, "visibility": 1.0}
+                                                          "effort": 0.01, "visibility": 50.0}
     default_dt: ClassVar[float] = 0.05
     # Large enough to orbit the target (v = -w x c, |c| = 0.6 m) at |w| ~ 1 rad/s, which keeps it in view while
     # exciting all three axes.

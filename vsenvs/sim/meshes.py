@@ -8,13 +8,14 @@ outside the true surface so that the error of the outline is zero on average and
 * **sphere** (:func:`sphere_mesh`): a class-I geodesic icosphere whose surface area is that of the sphere,
   ``4 pi R^2``. By Cauchy's projection formula the mean over view directions of the area of a convex body's
   orthographic outline is a quarter of its surface area, so the outline's area is on average exactly the disc's
-  ``pi R^2``: image moments (area, centroid, second-order moments) are unbiased over view directions;
+  ``pi R^2``: the size measured from image moments is unbiased over view directions;
 * **cylinder** (:func:`cylinder_mesh`): a closed regular prism whose circumradius is ``R (pi/N) / sin(pi/N)``, the
   value for which the distance from the axis to a limb (the support function of the N-gon), averaged over the
   directions around the axis, is exactly R: image limb lines are unbiased.
 
-:func:`outline_radius_range` and :func:`limb_distance_range` give the residual error of each; the defaults
-:data:`SPHERE_FREQUENCY` and :data:`CYLINDER_SIDES` are the coarsest that keep it within 0.1 % of R.
+:func:`sphere_outline_range` and :func:`limb_distance_range` give the largest residual error of each outline in any
+view; :data:`SPHERE_FREQUENCY` and :data:`CYLINDER_SIDES` are the coarsest that keep it within 0.1 % of R.
+Triangles are counter-clockwise seen from outside: TinyRenderer culls the others.
 """
 
 from __future__ import annotations
@@ -29,24 +30,31 @@ from vsenvs._checks import as_array, check_positive
 __all__ = [
     "SPHERE_FREQUENCY",
     "CYLINDER_SIDES",
+    "MAX_CYLINDER_SEGMENTS",
     "TriangleMesh",
     "icosphere",
     "sphere_mesh",
     "cylinder_mesh",
+    "cylinder_segments",
     "sphere_mesh_scale",
     "prism_scale",
     "projected_area",
     "support_distance",
-    "outline_radius_range",
+    "sphere_outline_range",
     "limb_distance_range",
     "fibonacci_directions",
 ]
 
-SPHERE_FREQUENCY = 12
-"""Default subdivision frequency of the sphere mesh: 20 f^2 = 2880 triangles, 1442 vertices."""
+SPHERE_FREQUENCY = 13
+"""Subdivision frequency of the sphere mesh: 20 f^2 = 3380 triangles, 10 f^2 + 2 = 1692 vertices. The coarsest
+whose outline stays within 0.1 % of R in every view (-0.081 % to +0.091 %, :func:`sphere_outline_range`)."""
 
-CYLINDER_SIDES = 64
-"""Default number of sides of the cylinder prism: 4 N - 4 = 252 triangles."""
+CYLINDER_SIDES = 58
+"""Number of sides of the cylinder prism: the fewest whose limbs stay within 0.1 % of R from the axis in every view
+(-0.098 % to +0.049 %, :func:`limb_distance_range`)."""
+
+MAX_CYLINDER_SEGMENTS = 256
+"""Upper bound of :func:`cylinder_segments`: 15 000 vertices with 58 sides (PyBullet refused a mesh of 93 000)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +75,17 @@ class TriangleMesh:
         """(F, 3) outward normals of the triangles scaled by twice their area (the cross product of two edges)."""
         a, b, c = (self.vertices[self.triangles[:, k]] for k in range(3))
         return np.cross(b - a, c - a)
+
+    def inradius(self) -> float:
+        """Smallest distance from the body origin to the plane of a triangle, m (the inradius of a convex mesh
+        around the origin)."""
+        n = self.face_normals()
+        a = self.vertices[self.triangles[:, 0]]
+        return float(np.min(np.einsum("ij,ij->i", n, a) / np.linalg.norm(n, axis=1)))
+
+    def circumradius(self) -> float:
+        """Largest distance from the body origin to a vertex, m."""
+        return float(np.max(np.linalg.norm(self.vertices, axis=1)))
 
     def surface_area(self) -> float:
         """Total area of the triangles, m^2."""
@@ -173,13 +192,28 @@ def prism_scale(sides: int) -> float:
     return float(a / np.sin(a))
 
 
-def cylinder_mesh(radius: float, length: float, sides: int = CYLINDER_SIDES, segments: int = 1) -> TriangleMesh:
+def cylinder_segments(radius: float, length: float) -> int:
+    """Default number of rings of the cylinder prism: its side cut into segments no longer than the diameter
+    (``ceil(length / 2 radius)``, at most :data:`MAX_CYLINDER_SEGMENTS`).
+
+    TinyRenderer scans the bounding box of every front-facing triangle (clipped to the image), so one long side
+    face seen obliquely costs a large part of the image. Measured on a 2 m cylinder of radius 3 cm at 0.6 m (median
+    render, 2 cores): uncut, 0.4 to 0.8 s at 640 x 480; cut into segments of one diameter, 21 to 32 ms (PyBullet's
+    own cylinder: 52 to 84 ms) and 1.2 to 1.5 ms at 84 x 84 (PyBullet's: 1.3 to 2.1 ms).
+    """
+    R = check_positive("radius", radius)
+    L = check_positive("length", length)
+    return int(min(max(np.ceil(L / (2.0 * R) - 1e-9), 1), MAX_CYLINDER_SEGMENTS))
+
+
+def cylinder_mesh(radius: float, length: float, sides: int = CYLINDER_SIDES,
+                  segments: int | None = None) -> TriangleMesh:
     """Closed regular prism standing for a cylinder of ``radius`` and ``length`` (m) along the body z axis.
 
     The prism is centred on the body origin (caps at ``z = -/+ length/2``), has ``sides`` side faces whose
-    circumradius is ``R * prism_scale(sides)`` (a vertex on +x), cut into ``segments`` equal rings along the axis,
-    radial normals on the side (smooth shading) and axial normals on the caps (flat), hence separate vertices for
-    the side and the caps.
+    circumradius is ``R * prism_scale(sides)`` (a vertex on +x), its side cut into ``segments`` equal rings along
+    the axis (default :func:`cylinder_segments`), radial normals on the side (smooth shading) and axial normals on
+    the caps (flat), hence separate vertices for the side and the caps.
 
     Returns:
         A mesh of ``N (segments + 3)`` vertices and ``2 N segments + 2 N - 4`` triangles.
@@ -187,27 +221,24 @@ def cylinder_mesh(radius: float, length: float, sides: int = CYLINDER_SIDES, seg
     R = check_positive("radius", radius)
     h = 0.5 * check_positive("length", length)
     n = _check_count("sides", sides, 3)
-    m = _check_count("segments", segments, 1)
+    m = cylinder_segments(R, 2.0 * h) if segments is None else _check_count("segments", segments, 1)
     phi = 2.0 * np.pi * np.arange(n) / n
     ring = np.column_stack([np.cos(phi), np.sin(phi), np.zeros(n)])
     rim = R * prism_scale(n) * ring
     z = np.array([0.0, 0.0, 1.0])
-    heights = np.linspace(-h, h, m + 1)
-    side = np.vstack([rim + t * z for t in heights])
+    side = (rim[None, :, :] + np.linspace(-h, h, m + 1)[:, None, None] * z).reshape(-1, 3)
     vertices = np.vstack([side, rim - h * z, rim + h * z])
     normals = np.vstack([np.tile(ring, (m + 1, 1)), np.tile(-z, (n, 1)), np.tile(z, (n, 1))])
+    # Ring j holds side vertices j n .. j n + n - 1; each quad (k, k + 1) between rings j and j + 1 is two triangles.
     k = np.arange(n)
-    k1 = (k + 1) % n
-    quads = []
-    for j in range(m):
-        lo, hi = j * n, (j + 1) * n
-        quads.append(np.column_stack([lo + k, lo + k1, hi + k1]))
-        quads.append(np.column_stack([lo + k, hi + k1, hi + k]))
+    lo = (np.arange(m)[:, None] * n + k).reshape(-1)
+    lo1 = (np.arange(m)[:, None] * n + (k + 1) % n).reshape(-1)
+    quads = np.stack([np.column_stack([lo, lo1, lo1 + n]), np.column_stack([lo, lo1 + n, lo + n])], axis=1)
     fan = np.arange(1, n - 1)
     first = np.zeros(n - 2, dtype=np.int64)
     cap_bottom = np.column_stack([first, fan + 1, fan]) + (m + 1) * n
     cap_top = np.column_stack([first, fan, fan + 1]) + (m + 2) * n
-    triangles = np.vstack([*quads, cap_bottom, cap_top]).astype(np.int64)
+    triangles = np.vstack([quads.reshape(-1, 3), cap_bottom, cap_top]).astype(np.int64)
     return TriangleMesh(_frozen(vertices), _frozen(normals), _frozen(triangles, np.int64))
 
 
@@ -237,24 +268,20 @@ def support_distance(mesh: TriangleMesh, directions: np.ndarray) -> np.ndarray:
     return (d @ mesh.vertices.T).max(axis=1)
 
 
-def outline_radius_range(frequency: int = SPHERE_FREQUENCY, n_directions: int = 4000) -> tuple[float, float, float]:
-    """Relative errors of the outline of the unit sphere mesh over view directions.
+def sphere_outline_range(frequency: int = SPHERE_FREQUENCY) -> tuple[float, float]:
+    """Exact extremes ``(min, max)`` of the relative error of the outline of :func:`sphere_mesh`, in any view.
 
-    Returns:
-        ``(area_min, area_max, support_max)``: the extremes over ``n_directions`` view directions of
-        ``sqrt(A / pi) - 1`` (A the outline area: the error of a radius measured by moments) and the largest
-        ``|h(u) - 1|`` of the support function over those directions (the largest local error of the outline).
+    The mesh holds the ball of its inradius and lies in the ball of its circumradius (both centred on the sphere's
+    centre), so in every view, perspective or orthographic, its outline lies between the outlines of the spheres
+    of radius ``R (1 + min)`` and ``R (1 + max)``.
     """
     mesh = sphere_mesh(1.0, frequency)
-    d = fibonacci_directions(n_directions)
-    r = np.sqrt(projected_area(mesh, d) / np.pi) - 1.0
-    h = support_distance(mesh, d) - 1.0
-    return float(r.min()), float(r.max()), float(np.max(np.abs(h)))
+    return mesh.inradius() - 1.0, mesh.circumradius() - 1.0
 
 
 def limb_distance_range(sides: int = CYLINDER_SIDES) -> tuple[float, float]:
-    """Extremes ``(min, max)`` over view directions of the relative error ``h / R - 1`` of the distance from the
-    axis to a limb of the cylinder prism: ``a cot(a) - 1`` (a vertex-on edge... a side seen face-on) and
-    ``a / sin(a) - 1`` (a vertex on the limb), with ``a = pi / N``."""
+    """Exact extremes ``(min, max)`` over view directions of the relative error ``h / R - 1`` of the distance from
+    the axis to a limb plane of :func:`cylinder_mesh` (a tangent plane parallel to the axis): ``a cot(a) - 1`` when
+    the plane holds a side face, ``a / sin(a) - 1`` when it touches one edge only, with ``a = pi / N``."""
     a = np.pi / _check_count("sides", sides, 3)
     return float(a / np.tan(a) - 1.0), float(a / np.sin(a) - 1.0)

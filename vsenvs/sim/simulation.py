@@ -28,6 +28,7 @@ import pybullet_data
 from vsenvs._checks import as_array, check_nonnegative, check_positive
 from vsenvs.camera import PinholeCamera
 from vsenvs.geometry import check_pose
+from vsenvs.sim.meshes import TriangleMesh, cylinder_mesh, sphere_mesh
 from vsenvs.sim.targets import (
     CylinderTarget,
     PlaneTarget,
@@ -440,29 +441,52 @@ class Simulation:
         self._new_target(rec, build)
         return rec
 
+    def _mesh_shape(self, key: tuple, mesh: Callable[[], TriangleMesh], rgba: tuple) -> int:
+        """Cached visual shape of a triangle mesh (``mesh()`` is only called when ``key`` is not cached yet)."""
+        if key in self._shape_cache:
+            return self._shape_cache[key]
+        return self._visual(key, shapeType=p.GEOM_MESH, rgbaColor=list(rgba), **mesh().pybullet_arrays())
+
     def add_sphere(self, name: str, center: np.ndarray, radius: float,
                    rgba: Sequence[float] = (0.1, 0.3, 0.9, 1.0)) -> SphereTarget:
-        """A sphere of ``radius`` (m) centred at the (3,) world point ``center``."""
+        """A sphere of ``radius`` (m) centred at the (3,) world point ``center``.
+
+        It is drawn as :func:`~vsenvs.sim.meshes.sphere_mesh` (a geodesic icosphere of 3380 triangles with the
+        sphere's surface area): its outline is within 0.1 % of R in every view and its image moments are unbiased
+        over view directions (PyBullet's own sphere reaches TinyRenderer as the hull of 42 points, 3 to 4 % small).
+        A sphere of 4 cm at 0.6 m renders in 0.8 ms at 84 x 84 and 10 ms at 640 x 480 (median, 2 cores; an empty
+        scene 0.2 and 9 ms); building it costs about 2 ms.
+        """
         self._check_new_target(name)
         rec = SphereTarget.build(name, center, radius, rgba)
 
         def build() -> list[int]:
             with self._loading(self._render):
-                return self._bodies_at(self._sphere_shape(rec.radius, rec.rgba), rec.center[None, :])
+                shape = self._mesh_shape(("sphere-mesh", rec.radius, rec.rgba), lambda: sphere_mesh(rec.radius),
+                                         rec.rgba)
+                return self._bodies_at(shape, rec.center[None, :])
 
         self._new_target(rec, build)
         return rec
 
     def add_cylinder(self, name: str, center: np.ndarray, axis: np.ndarray, radius: float, length: float,
                      rgba: Sequence[float] = (0.1, 0.6, 0.2, 1.0)) -> CylinderTarget:
-        """A closed cylinder of ``radius`` and ``length`` (m) whose axis passes through ``center`` along ``axis``."""
+        """A closed cylinder of ``radius`` and ``length`` (m) whose axis passes through ``center`` along ``axis``.
+
+        It is drawn as :func:`~vsenvs.sim.meshes.cylinder_mesh` (a closed 58-sided prism, its side cut into
+        segments no longer than the diameter): its limbs are within 0.1 % of R from the axis in every view and
+        unbiased over the directions around the axis (PyBullet's own cylinder reaches TinyRenderer as a 32-sided
+        hull with a 1 mm margin). A 2 m cylinder of 3 cm across the view at 0.6 m renders in 1.2 to 1.5 ms at
+        84 x 84 and 21 to 32 ms at 640 x 480, depending on its direction (:func:`~vsenvs.sim.meshes.cylinder_segments`);
+        building it costs about 3 ms.
+        """
         self._check_new_target(name)
         rec = CylinderTarget.build(name, center, axis, radius, length, rgba)
 
         def build() -> list[int]:
             with self._loading(self._render):
-                shape = self._visual(("cylinder", rec.radius, rec.length, rec.rgba), shapeType=p.GEOM_CYLINDER,
-                                     radius=rec.radius, length=rec.length, rgbaColor=list(rec.rgba))
+                shape = self._mesh_shape(("cylinder-mesh", rec.radius, rec.length, rec.rgba),
+                                         lambda: cylinder_mesh(rec.radius, rec.length), rec.rgba)
                 return self._bodies_at(shape, rec.center[None, :], matrix_to_quaternion(rec.wRo))
 
         self._new_target(rec, build)

@@ -1,0 +1,238 @@
+"""Policies an evaluation runs: trained stable-baselines3 models and analytic baselines behind one interface.
+
+Policy specs:
+
+* ``ppo:path/to/model.zip``, ``sac:...``, ``td3:...``: a trained model. VecNormalize statistics saved next to it are
+  applied to the observations: for a checkpoint ``<prefix>_<N>_steps.zip`` the file
+  ``<prefix>_vecnormalize_<N>_steps.pkl`` (CheckpointCallback's naming), otherwise ``<stem>_vecnormalize.pkl`` or
+  ``vecnormalize.pkl`` in the same folder.
+* ``active-sfm``, ``ibvs:interaction=mean,gain=0.5``, ...: a baseline of :data:`baselines.BASELINES` with its
+  arguments (:func:`baselines.parse_spec`).
+
+A list of specs on one command line (:func:`split_policy_list`) is separated by ``;``, or by commas when there is no
+``;``; with commas, a piece of the form ``key=value`` continues the arguments of the spec before it, so
+``"active-sfm,ibvs:interaction=mean,depth=true"`` is two policies.
+"""
+
+from __future__ import annotations
+
+import pickle
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import baselines
+
+__all__ = [
+    "ALGOS",
+    "PolicySpec",
+    "parse_policy_spec",
+    "split_policy_list",
+    "algo_class",
+    "vecnormalize_path",
+    "EvalPolicy",
+    "ModelPolicy",
+    "BaselineAdapter",
+    "load_policy",
+]
+
+#: Algorithms of trained models (``<algo>:<path>`` specs and ``train.py --algo``).
+ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
+
+_CHECKPOINT = re.compile(r"^(?P<prefix>.*)_(?P<steps>\d+)_steps$")
+
+
+def algo_class(algo: str) -> type:
+    """The stable-baselines3 class of ``algo`` (one of :data:`ALGOS`); ValueError listing them otherwise."""
+    from stable_baselines3 import PPO, SAC, TD3
+
+    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
+    key = str(algo).lower()
+    if key not in classes:
+        raise ValueError(f"algo must be one of {', '.join(ALGOS)}; got {algo!r}")
+    return classes[key]
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A parsed policy spec.
+
+    Attributes:
+        text: the spec as given (the default label).
+        kind: ``"model"`` or ``"baseline"``.
+        name: the algorithm (models) or the baseline name.
+        path: the model file (models), else None.
+        kwargs: the baseline's arguments (empty for models).
+    """
+
+    text: str
+    kind: str
+    name: str
+    path: str | None = None
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+def parse_policy_spec(spec: str) -> PolicySpec:
+    """Parse one spec (see the module docstring) without touching the disk or an environment.
+
+    Raises:
+        ValueError: an empty spec, a model spec without a path, an unknown baseline name (the message lists the
+            algorithms and the baselines), or a malformed argument list.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"policy spec must be a non-empty string such as 'ppo:model.zip' or 'active-sfm', "
+                         f"got {spec!r}")
+    text = spec.strip()
+    head, sep, rest = text.partition(":")
+    algo = head.strip().lower()
+    if algo in ALGOS:
+        if not sep or not rest.strip():
+            raise ValueError(f"policy spec {text!r}: a trained model is given as '{algo}:<path to .zip>'")
+        return PolicySpec(text=text, kind="model", name=algo, path=rest.strip())
+    name, kwargs = baselines.parse_spec(text)
+    if name not in baselines.BASELINES:
+        raise ValueError(f"unknown policy {name!r} in {text!r}; a policy is a baseline "
+                         f"({', '.join(baselines.BASELINES)}) or a model '<algo>:<path>' with algo in "
+                         f"{', '.join(ALGOS)}")
+    return PolicySpec(text=text, kind="baseline", name=name, kwargs=kwargs)
+
+
+def split_policy_list(text: str) -> list[str]:
+    """Split a command-line list of specs (module docstring): ``;`` if present, else commas with ``key=value``
+    continuation. Empty pieces are dropped."""
+    if ";" in text:
+        return [p.strip() for p in text.split(";") if p.strip()]
+    specs: list[str] = []
+    for piece in (p.strip() for p in text.split(",")):
+        if not piece:
+            continue
+        continues = "=" in piece and ":" not in piece.split("=", 1)[0]
+        if continues and specs:
+            specs[-1] = f"{specs[-1]},{piece}"
+        else:
+            specs.append(piece)
+    return specs
+
+
+def vecnormalize_path(model_path: str | Path) -> Path | None:
+    """The VecNormalize statistics that belong to a model file (module docstring), or None if there are none."""
+    path = Path(model_path)
+    stem = path.name[:-4] if path.name.endswith(".zip") else path.name
+    match = _CHECKPOINT.match(stem)
+    if match:
+        candidates = [path.with_name(f"{match['prefix']}_vecnormalize_{match['steps']}_steps.pkl")]
+    else:
+        candidates = [path.with_name(f"{stem}_vecnormalize.pkl"), path.with_name("vecnormalize.pkl")]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+class EvalPolicy:
+    """What the evaluation runner drives: ``reset(seed)`` at each episode start, then ``act(obs, info)``.
+
+    Attributes:
+        label: the name in tables and plots (the spec unless given).
+        spec: the spec text.
+        kind: ``"model"`` or ``"baseline"``.
+        oracle: True when the policy reads ground truth (reports add "(oracle)").
+    """
+
+    label: str
+    spec: str
+    kind: str
+    oracle: bool = False
+
+    @property
+    def display(self) -> str:
+        """The label as reports print it: ``label`` plus ``" (oracle)"`` for oracles."""
+        return f"{self.label} (oracle)" if self.oracle else self.label
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start of an episode (``seed`` is the episode's reset seed)."""
+
+    def act(self, observation: Any, info: dict[str, Any]) -> np.ndarray:
+        """The (6,) action for the current step."""
+        raise NotImplementedError
+
+    def describe(self) -> dict[str, Any]:
+        """The JSON-ready description stored in results.json."""
+        return {"label": self.label, "spec": self.spec, "kind": self.kind, "oracle": bool(self.oracle),
+                "display": self.display}
+
+
+class ModelPolicy(EvalPolicy):
+    """A trained stable-baselines3 model, deterministic actions, observations normalized with its VecNormalize
+    statistics when those exist (:func:`vecnormalize_path`)."""
+
+    kind = "model"
+
+    def __init__(self, spec: PolicySpec, env: Any, label: str | None = None) -> None:
+        path = Path(spec.path or "")
+        if not path.is_file() and path.with_name(path.name + ".zip").is_file():
+            path = path.with_name(path.name + ".zip")
+        if not path.is_file():
+            raise ValueError(f"policy {spec.text!r}: model file {str(path)!r} does not exist")
+        cls = algo_class(spec.name)
+        self.model = cls.load(str(path), device="cpu")
+        model_space, env_space = self.model.observation_space, env.observation_space
+        if getattr(model_space, "shape", None) != getattr(env_space, "shape", None) or type(model_space) is not type(
+                env_space):
+            raise ValueError(f"policy {spec.text!r} was trained on observations {model_space} but the environment "
+                             f"gives {env_space}; evaluate it with the env_kwargs it was trained with")
+        self.path = path
+        self.normalizer = None
+        stats = vecnormalize_path(path)
+        if stats is not None:
+            with open(stats, "rb") as fh:
+                self.normalizer = pickle.load(fh)
+            self.normalizer.training = False
+        self.stats_path = stats
+        self.spec = spec.text
+        self.label = label or spec.text
+        self.algo = spec.name
+
+    def act(self, observation: Any, info: dict[str, Any]) -> np.ndarray:
+        obs = observation
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(observation)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(action, dtype=np.float32).reshape(-1)
+
+    def describe(self) -> dict[str, Any]:
+        out = super().describe()
+        out.update({"algo": self.algo, "path": str(self.path), "num_timesteps": int(self.model.num_timesteps),
+                    "vecnormalize": None if self.stats_path is None else str(self.stats_path)})
+        return out
+
+
+class BaselineAdapter(EvalPolicy):
+    """An analytic baseline (:func:`baselines.make_baseline`); ``reset(seed)`` re-seeds stochastic ones."""
+
+    kind = "baseline"
+
+    def __init__(self, spec: PolicySpec, env: Any, label: str | None = None) -> None:
+        self.policy = baselines.make_baseline(spec.text, env)
+        self.spec = spec.text
+        self.label = label or spec.text
+        self.oracle = bool(getattr(self.policy, "oracle", False))
+
+    def reset(self, seed: int | None = None) -> None:
+        self.policy.reset(seed=seed)
+
+    def act(self, observation: Any, info: dict[str, Any]) -> np.ndarray:
+        action, _ = self.policy.predict(observation, info=info, deterministic=True)
+        return np.asarray(action, dtype=np.float32).reshape(-1)
+
+
+def load_policy(spec: str | PolicySpec, env: Any, label: str | None = None) -> EvalPolicy:
+    """The :class:`EvalPolicy` of a spec, bound to ``env`` (ValueError for a bad spec, a missing model file, a model
+    trained on other observations, or a baseline that does not support the environment)."""
+    parsed = parse_policy_spec(spec) if isinstance(spec, str) else spec
+    if parsed.kind == "model":
+        return ModelPolicy(parsed, env, label=label)
+    return BaselineAdapter(parsed, env, label=label)

@@ -1,0 +1,196 @@
+"""``vsenvs speed``: single-process throughput of every environment, side by side with references.
+
+Every configuration (environment x ``robot`` x ``obs_mode``, the references, the bare simulator operations) is
+measured in each of ``repeats`` rounds, the rounds interleaving all configurations, and the median over rounds is
+reported: a machine that slows down for a while slows every configuration alike, so the ratios stay meaningful.
+
+References: gymnasium's ``Pendulum-v1`` and, when panda-gym is installed, ``PandaReach-v3`` (random actions).
+Bare operations: a PyBullet ``stepSimulation`` of a scene with the Panda, a ``calculateJacobian`` of the Panda,
+and an eye-in-hand render of four point markers alone at the observation size.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import vsenvs
+from vsenvs.envs.base import OBS_MODES, ROBOTS
+
+__all__ = ["SpeedConfig", "run_speed", "format_table"]
+
+
+@dataclass
+class SpeedConfig:
+    """What ``vsenvs speed`` measures."""
+
+    env_ids: tuple[str, ...] = vsenvs.ENV_IDS
+    """environment ids to measure"""
+    robots: tuple[str, ...] = ROBOTS
+    """values of the ``robot`` argument"""
+    obs_modes: tuple[str, ...] = OBS_MODES
+    """values of the ``obs_mode`` argument"""
+    steps: int = 300
+    """environment steps per configuration and round"""
+    repeats: int = 5
+    """rounds; the median over rounds is reported"""
+    seed: int = 0
+    """seed of the environments and of the random actions"""
+    vector_envs: tuple[str, ...] = ("vsenvs/PointDepth-v0",)
+    """environments whose batched vector env is compared with gymnasium's SyncVectorEnv"""
+    num_envs: int = 256
+    """copies in the vector-env comparison"""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _env_runner(env_id: str, steps: int, seed: int, **kwargs: Any) -> Callable[[], float]:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
+
+    def run() -> float:
+        t0 = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        return steps / (time.perf_counter() - t0)
+
+    run()  # warm-up (caches, first reset)
+    return run
+
+
+def _vector_runner(make: Callable[[], Any], steps: int, seed: int) -> Callable[[], float]:
+    venv = make()
+    venv.reset(seed=seed)
+    venv.action_space.seed(seed)
+    actions = [venv.action_space.sample() for _ in range(steps)]
+
+    def run() -> float:
+        t0 = time.perf_counter()
+        for a in actions:
+            venv.step(a)
+        return steps * venv.num_envs / (time.perf_counter() - t0)
+
+    run()
+    return run
+
+
+def _primitive_runner(name: str) -> Callable[[], float]:
+    from vsenvs.camera import PinholeCamera
+    from vsenvs.sim import bench
+
+    camera = PinholeCamera.default().scaled(84, 84)
+    fn = {"pybullet stepSimulation (Panda)": lambda: bench.time_step_simulation(200),
+          "pybullet calculateJacobian (Panda)": lambda: bench.time_pybullet_jacobian(200),
+          "render 84x84, 4 markers alone": lambda: bench.time_render_targets(camera, 100)}[name]
+    return lambda: 1.0 / float(np.median(fn()))
+
+
+def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Measure every configuration; returns a JSON-able dict with per-round rates and medians (per second)."""
+    runners: dict[str, Callable[[], float]] = {}
+    meta: dict[str, dict[str, Any]] = {}
+    for env_id in config.env_ids:
+        for robot in config.robots:
+            for obs_mode in config.obs_modes:
+                key = f"{env_id} robot={robot} obs_mode={obs_mode}"
+                runners[key] = _env_runner(env_id, config.steps, config.seed, robot=robot, obs_mode=obs_mode)
+                meta[key] = {"kind": "env", "env_id": env_id, "robot": robot, "obs_mode": obs_mode}
+    runners["Pendulum-v1"] = _env_runner("Pendulum-v1", config.steps, config.seed)
+    meta["Pendulum-v1"] = {"kind": "reference"}
+    if importlib.util.find_spec("panda_gym") is not None:
+        import panda_gym  # noqa: F401  (registers PandaReach-v3)
+
+        runners["PandaReach-v3"] = _env_runner("PandaReach-v3", config.steps, config.seed)
+        meta["PandaReach-v3"] = {"kind": "reference"}
+    for name in ("pybullet stepSimulation (Panda)", "pybullet calculateJacobian (Panda)",
+                 "render 84x84, 4 markers alone"):
+        runners[name] = _primitive_runner(name)
+        meta[name] = {"kind": "primitive"}
+    for env_id in config.vector_envs:
+        from vsenvs.vector import make_vec
+
+        n = config.num_envs
+        key_b = f"{env_id} make_vec num_envs={n} robot=free"
+        key_s = f"{env_id} SyncVectorEnv num_envs={n} robot=free"
+        runners[key_b] = _vector_runner(lambda e=env_id, n=n: make_vec(e, num_envs=n, robot="free"), 50,
+                                        config.seed)
+        runners[key_s] = _vector_runner(
+            lambda e=env_id, n=n: gym.vector.SyncVectorEnv([lambda: gym.make(e, robot="free")] * n), 5, config.seed)
+        meta[key_b] = {"kind": "vector", "env_id": env_id}
+        meta[key_s] = {"kind": "vector", "env_id": env_id}
+    rates: dict[str, list[float]] = {k: [] for k in runners}
+    for r in range(config.repeats):
+        for key, run in runners.items():
+            if progress is not None:
+                progress(f"round {r + 1}/{config.repeats}: {key}")
+            rates[key].append(run())
+    results = {key: {**meta[key], "rates": rates[key], "median": float(np.median(rates[key]))} for key in runners}
+    return {"machine": _machine(), "config": {"steps": config.steps, "repeats": config.repeats,
+                                              "num_envs": config.num_envs}, "results": results,
+            "ratios": _ratios(results)}
+
+
+def _machine() -> dict[str, Any]:
+    return {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine()}
+
+
+def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    ref = results.get("PandaReach-v3", {}).get("median")
+    render = results.get("render 84x84, 4 markers alone", {}).get("median")
+    for key, row in results.items():
+        if row["kind"] != "env":
+            continue
+        if ref and row["obs_mode"] == "features":
+            out[f"{key} / PandaReach-v3"] = row["median"] / ref
+        if render and row["obs_mode"] == "rgb":
+            # Cost of an env step over the cost of the bare render (inverse ratio of rates).
+            out[f"step cost / bare render: {key}"] = render / row["median"]
+    for key, row in results.items():
+        if row["kind"] == "vector" and "make_vec" in key:
+            sync = key.replace("make_vec", "SyncVectorEnv")
+            if sync in results:
+                out[f"{key} / SyncVectorEnv"] = row["median"] / results[sync]["median"]
+    return out
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """The report as a Markdown table (steps or calls per second, median over rounds) followed by the ratios."""
+    lines = ["| configuration | per second (median) | rounds (min-max) |", "|---|---:|---:|"]
+    for key, row in report["results"].items():
+        lines.append(f"| {key} | {row['median']:,.0f} | {min(row['rates']):,.0f}-{max(row['rates']):,.0f} |")
+    lines += ["", "| ratio | value |", "|---|---:|"]
+    for key, value in report["ratios"].items():
+        lines.append(f"| {key} | {value:.2f} |")
+    m = report["machine"]
+    lines += ["", f"Machine: {m['cpus']} CPUs, {m['processor']}, {m['platform']}, Python {m['python']}."]
+    return "\n".join(lines)
+
+
+def write_json(report: dict[str, Any], path: str | os.PathLike) -> None:
+    """Write the report atomically (a temporary file in the same folder, then ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(report, f, indent=2)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

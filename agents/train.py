@@ -1,0 +1,536 @@
+"""Train a stable-baselines3 agent on a vsenvs environment, then evaluate it against the baselines and write a report.
+
+```
+python train.py                                       # the embedded default (see DEFAULT_NOTE)
+python train.py --env vsenvs/IBVSReach-v0 --algo sac --timesteps 200000 --env-kwargs robot=free
+python train.py --hyperparams learning_rate=1e-4 policy_kwargs.net_arch=[128,128] --seed 3
+python train.py --out runs/my_run --resume auto       # continue an interrupted run to its total budget
+```
+
+Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (the ``default:`` entry updated by the env id's entry,
+then by ``--hyperparams``), read with ``yaml.safe_load``. Every run folder (``runs/<env>_<algo>_<seed>_<timestamp>``
+or ``--out``) holds ``args.yml`` (the arguments), ``config.yml`` (the resolved hyperparameters), ``command.txt``,
+``checkpoints/`` (CheckpointCallback, with VecNormalize statistics and, for SAC/TD3, the replay buffer),
+``tb/`` (TensorBoard), ``model.zip``, ``vecnormalize.pkl`` (if observations are normalized) and ``report/`` (the
+evaluation report of :mod:`agents.report`: the trained policy, ``baselines.default_baselines(env)`` and ``random``
+on the same seeded episodes).
+
+Everything that can be wrong with the arguments (env id, env kwargs, algorithm, hyperparameters, baselines, resume
+checkpoint) is checked before the run folder is created and before any training step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import re
+import shlex
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agents.config import add_dataclass_arguments, dataclass_from_namespace, load_hyperparams, merge_dicts
+from agents.envs import check_env_id, check_env_kwargs, env_class, env_slug, make_env
+from agents.policies import algo_class, parse_policy_spec, vecnormalize_path
+
+__all__ = [
+    "TrainArgs",
+    "TrainConfig",
+    "TrainResult",
+    "DEFAULT_NOTE",
+    "resolve_config",
+    "find_resume_checkpoint",
+    "train",
+    "build_parser",
+    "main",
+]
+
+DEFAULT_NOTE = (
+    "Without arguments: PPO on vsenvs/PointDepth-v0 with the Panda arm and the env's default reward, 8 DummyVecEnv "
+    "environments, observations "
+    "normalized (VecNormalize), 400k steps: about 10 minutes on 2 CPU cores with the evaluation (20 episodes per "
+    "policy) and the report."
+)
+
+
+@dataclass
+class TrainArgs:
+    """Arguments of ``train.py`` (each becomes a ``--kebab-case`` option; the docstrings below are the help)."""
+
+    env: str = "vsenvs/PointDepth-v0"
+    """Environment id, one of vsenvs.ENV_IDS."""
+    algo: str = "ppo"
+    """Algorithm: ppo, sac or td3."""
+    timesteps: int | None = None
+    """Total training budget in environment steps (none: n_timesteps of the hyperparameter file)."""
+    n_envs: int | None = None
+    """Number of parallel environments (none: n_envs of the hyperparameter file)."""
+    seed: int = 0
+    """Seed of the model, of the training environments (env i starts from seed + i) and of the run folder name."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Environment arguments as key=value pairs, values parsed as YAML (robot=free dt=0.02); they update the
+    env_kwargs of the hyperparameter file."""
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    """Hyperparameter overrides as key=value pairs, values parsed as YAML; dotted keys reach into dicts
+    (policy_kwargs.net_arch=[128,128])."""
+    out: str | None = None
+    """Run folder (none: <runs-dir>/<env>_<algo>_<seed>_<timestamp>)."""
+    runs_dir: str = "runs"
+    """Parent folder of the automatically named run folders."""
+    resume: str | None = None
+    """Resume from a checkpoint: a path to a .zip, or 'auto' for the latest checkpoint of --out (or of the latest
+    run folder of this env, algo and seed); training continues to the same total number of steps."""
+    checkpoint_freq: int = 50_000
+    """Save a checkpoint every this many environment steps."""
+    eval_episodes: int = 20
+    """Episodes per policy of the final evaluation (0: no evaluation and no report)."""
+    eval_seed: int = 1000
+    """Seed of the first evaluation episode (episode i uses reset(seed=eval_seed + i)); apart from the seeds the
+    training environments start from."""
+    baselines: list[str] | None = None
+    """Baseline specs the report compares with (none: baselines.default_baselines(env) plus random)."""
+    vec_env: str = "dummy"
+    """Vectorised environment: dummy (in-process, fastest for these cheap envs) or subproc."""
+    device: str = "cpu"
+    """Torch device."""
+    torch_threads: int = 1
+    """torch.set_num_threads for training (1 is fastest for small MLPs on 2 cores)."""
+    progress_bar: bool = True
+    """Show a progress bar (stable-baselines3 progress_bar, tqdm + rich)."""
+    tensorboard: bool = True
+    """Log to TensorBoard in <run>/tb."""
+    verbose: int = 0
+    """stable-baselines3 verbosity (0, 1 or 2)."""
+
+
+@dataclass
+class TrainConfig:
+    """The resolved configuration of a run (saved as config.yml)."""
+
+    env: str
+    algo: str
+    n_timesteps: int
+    n_envs: int
+    seed: int
+    env_kwargs: dict[str, Any]
+    normalize: dict[str, Any] | None
+    policy: str
+    policy_kwargs: dict[str, Any]
+    algo_kwargs: dict[str, Any]
+    source: str
+
+    def as_yaml_data(self) -> dict[str, Any]:
+        """Plain data for ``yaml.safe_dump``."""
+        return _plain(dataclasses.asdict(self))
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns: the run folder, the model, the config and, when evaluated, the report folder and
+    the results dict."""
+
+    run_dir: Path
+    model: Any
+    config: TrainConfig
+    model_path: Path
+    report_dir: Path | None = None
+    results: dict[str, Any] | None = None
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, Path):
+        return str(x)
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        try:
+            return x.item()
+        except (ValueError, TypeError):
+            return str(x)
+    return x
+
+
+_ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu", "sigmoid")
+_SCHEDULE = re.compile(r"^lin_(?P<value>[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?)$")
+_SPECIAL = ("n_timesteps", "n_envs", "normalize", "env_kwargs", "policy", "policy_kwargs")
+
+
+def _activation(name: Any) -> Any:
+    import torch.nn as nn
+
+    table = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU, "gelu": nn.GELU,
+             "silu": nn.SiLU, "sigmoid": nn.Sigmoid}
+    key = str(name).lower()
+    if key not in table:
+        raise ValueError(f"policy_kwargs.activation_fn must be one of {', '.join(_ACTIVATIONS)}; got {name!r}")
+    return table[key]
+
+
+def _schedule(name: str, value: Any) -> Any:
+    if isinstance(value, str):
+        match = _SCHEDULE.match(value.strip())
+        if not match:
+            raise ValueError(f"hyperparameter {name} must be a number or 'lin_<value>', got {value!r}")
+        start = float(match["value"])
+
+        def linear(progress_remaining: float) -> float:
+            return progress_remaining * start
+
+        return linear
+    return value
+
+
+def _action_noise(spec: Any, n_actions: int) -> Any:
+    import numpy as np
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    if spec is None:
+        return None
+    if not isinstance(spec, Mapping) or set(spec) - {"type", "std"}:
+        raise ValueError(f"action_noise must be {{type: normal | ornstein-uhlenbeck, std: <float>}}, got {spec!r}")
+    kind = str(spec.get("type", "normal"))
+    std = float(spec.get("std", 0.1))
+    classes = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
+    if kind not in classes:
+        raise ValueError(f"action_noise.type must be one of {', '.join(classes)}; got {kind!r}")
+    return classes[kind](mean=np.zeros(n_actions), sigma=std * np.ones(n_actions))
+
+
+def _positive_int(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def resolve_config(args: TrainArgs) -> TrainConfig:
+    """The run's configuration: hyperparameter file (``default:`` + the env's entry), then ``--hyperparams``, then
+    ``--timesteps`` / ``--n-envs`` / ``--env-kwargs``. Checks the algorithm, the env id, the env kwargs' names and
+    the algorithm's constructor arguments (ValueError naming the valid choices)."""
+    cls = algo_class(args.algo)
+    algo = args.algo.lower()
+    check_env_id(args.env)
+    env_class(args.env)
+    hp, source = load_hyperparams(algo, args.env)
+    hp = merge_dicts(hp, args.hyperparams or {})
+    if args.hyperparams:
+        source += " + --hyperparams"
+    n_timesteps = _positive_int("timesteps", args.timesteps if args.timesteps is not None else
+                                hp.pop("n_timesteps", 100_000))
+    hp.pop("n_timesteps", None)
+    n_envs = _positive_int("n_envs", args.n_envs if args.n_envs is not None else hp.pop("n_envs", 1))
+    hp.pop("n_envs", None)
+    file_env_kwargs = hp.pop("env_kwargs", None) or {}
+    if not isinstance(file_env_kwargs, Mapping):
+        raise ValueError(f"env_kwargs in {source} must be a mapping, got {file_env_kwargs!r}")
+    env_kwargs = check_env_kwargs(args.env, merge_dicts(file_env_kwargs, args.env_kwargs or {}))
+    normalize = hp.pop("normalize", False)
+    if normalize is True:
+        normalize = {}
+    elif normalize is False or normalize is None:
+        normalize = None
+    elif not isinstance(normalize, Mapping):
+        raise ValueError(f"normalize must be true, false or a dict of VecNormalize arguments, got {normalize!r}")
+    policy = str(hp.pop("policy", "MlpPolicy"))
+    policy_kwargs = hp.pop("policy_kwargs", None) or {}
+    if not isinstance(policy_kwargs, Mapping):
+        raise ValueError(f"policy_kwargs must be a mapping, got {policy_kwargs!r}")
+    allowed = [p for p in inspect.signature(cls.__init__).parameters
+               if p not in ("self", "policy", "env", "policy_kwargs", "seed", "device", "tensorboard_log", "verbose",
+                            "_init_setup_model")]
+    unknown = sorted(set(hp) - set(allowed))
+    if unknown:
+        raise ValueError(f"hyperparameters: {algo} has no argument {', '.join(map(repr, unknown))}; its arguments "
+                         f"are: {', '.join(allowed)} (and {', '.join(_SPECIAL)})")
+    if normalize is not None:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        norm_allowed = [p for p in inspect.signature(VecNormalize.__init__).parameters if p not in ("self", "venv")]
+        bad = sorted(set(normalize) - set(norm_allowed))
+        if bad:
+            raise ValueError(f"normalize has no argument {', '.join(map(repr, bad))}; VecNormalize takes "
+                             f"{', '.join(norm_allowed)}")
+    if "activation_fn" in policy_kwargs:
+        _activation(policy_kwargs["activation_fn"])
+    for key in ("learning_rate", "clip_range"):
+        if key in hp:
+            _schedule(key, hp[key])
+    if "action_noise" in hp:
+        _action_noise(hp["action_noise"], 6)
+    return TrainConfig(env=args.env, algo=algo, n_timesteps=n_timesteps, n_envs=n_envs, seed=int(args.seed),
+                       env_kwargs=dict(env_kwargs), normalize=None if normalize is None else dict(normalize),
+                       policy=policy, policy_kwargs=dict(policy_kwargs), algo_kwargs=dict(hp), source=source)
+
+
+def _algo_kwargs(config: TrainConfig, n_actions: int) -> dict[str, Any]:
+    kwargs = dict(config.algo_kwargs)
+    for key in ("learning_rate", "clip_range"):
+        if key in kwargs:
+            kwargs[key] = _schedule(key, kwargs[key])
+    if "action_noise" in kwargs:
+        kwargs["action_noise"] = _action_noise(kwargs["action_noise"], n_actions)
+    policy_kwargs = dict(config.policy_kwargs)
+    if "activation_fn" in policy_kwargs:
+        policy_kwargs["activation_fn"] = _activation(policy_kwargs["activation_fn"])
+    kwargs["policy_kwargs"] = policy_kwargs
+    return kwargs
+
+
+def _checkpoints(folder: Path) -> list[tuple[int, Path]]:
+    found = []
+    for p in folder.glob("*_steps.zip"):
+        m = re.match(r"^(.*)_(\d+)_steps\.zip$", p.name)
+        if m:
+            found.append((int(m.group(2)), p))
+    return sorted(found)
+
+
+def find_resume_checkpoint(args: TrainArgs) -> tuple[Path, Path]:
+    """``(checkpoint, run folder)`` for ``--resume``: an explicit path (its run folder is ``--out``, or the folder
+    holding ``checkpoints/``), or ``auto``: the latest checkpoint of ``--out``, else of the latest run folder of this
+    env, algo and seed under ``--runs-dir``.
+
+    Raises:
+        ValueError: a missing checkpoint file, or no checkpoint to resume from.
+    """
+    if args.resume is None:
+        raise ValueError("resume is not set")
+    if args.resume != "auto":
+        ckpt = Path(args.resume)
+        if not ckpt.is_file():
+            raise ValueError(f"resume: checkpoint {str(ckpt)!r} does not exist (give a .zip or 'auto')")
+        if args.out is not None:
+            run_dir = Path(args.out)
+        elif ckpt.parent.name == "checkpoints":
+            run_dir = ckpt.parent.parent
+        else:
+            run_dir = ckpt.parent
+        return ckpt, run_dir
+    if args.out is not None:
+        candidates = [Path(args.out)]
+    else:
+        pattern = f"{env_slug(args.env)}_{args.algo.lower()}_{args.seed}_*"
+        candidates = sorted((p for p in Path(args.runs_dir).glob(pattern) if p.is_dir()),
+                            key=lambda p: p.stat().st_mtime, reverse=True)
+    for run_dir in candidates:
+        found = _checkpoints(run_dir / "checkpoints")
+        if found:
+            return found[-1][1], run_dir
+    where = args.out if args.out is not None else f"{args.runs_dir}/{env_slug(args.env)}_{args.algo}_{args.seed}_*"
+    raise ValueError(f"resume=auto: no checkpoint (checkpoints/*_steps.zip) found in {where}")
+
+
+def _new_run_dir(args: TrainArgs) -> Path:
+    if args.out is not None:
+        return Path(args.out)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = Path(args.runs_dir) / f"{env_slug(args.env)}_{args.algo.lower()}_{args.seed}_{stamp}"
+    run_dir, k = base, 1
+    while run_dir.exists():
+        run_dir = base.with_name(f"{base.name}-{k}")
+        k += 1
+    return run_dir
+
+
+def _eval_specs(args: TrainArgs) -> list[str]:
+    import baselines
+
+    if args.baselines is not None:
+        specs = list(args.baselines)
+    else:
+        specs = list(baselines.default_baselines(args.env))
+        if "random" not in [baselines.parse_spec(s)[0] for s in specs]:
+            specs.append("random")
+    for s in specs:
+        if parse_policy_spec(s).kind != "baseline":
+            raise ValueError(f"baselines must be baseline specs ({', '.join(baselines.BASELINES)}), got {s!r}")
+    return specs
+
+
+def _make_venv(config: TrainConfig, vec_env: str) -> Any:
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if vec_env not in ("dummy", "subproc"):
+        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+    cls = DummyVecEnv if vec_env == "dummy" else SubprocVecEnv
+    return make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, env_kwargs=dict(config.env_kwargs),
+                        vec_env_cls=cls)
+
+
+def train(args: TrainArgs, callbacks: Sequence[Any] = (), command: str | None = None) -> TrainResult:
+    """Run the whole loop: check everything, build (or resume) the model, train, save, evaluate, report.
+
+    Args:
+        args: the arguments (:class:`TrainArgs`).
+        callbacks: extra stable-baselines3 callbacks (run after the checkpoint callback).
+        command: the command line saved in command.txt (default: ``sys.argv``).
+
+    Returns:
+        :class:`TrainResult`.
+
+    Raises:
+        ValueError: any invalid argument, before the run folder exists and before training starts.
+    """
+    import numpy as np
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.evaluate import evaluate
+    from agents.report import write_report
+
+    if args.vec_env not in ("dummy", "subproc"):
+        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {args.vec_env!r}")
+    for name in ("checkpoint_freq", "torch_threads"):
+        _positive_int(name, getattr(args, name))
+    if isinstance(args.eval_episodes, bool) or not isinstance(args.eval_episodes, int) or args.eval_episodes < 0:
+        raise ValueError(f"eval_episodes must be a non-negative integer, got {args.eval_episodes!r}")
+    if isinstance(args.seed, bool) or not isinstance(args.seed, int) or args.seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {args.seed!r}")
+    config = resolve_config(args)
+    algo_cls = algo_class(config.algo)
+    eval_specs = _eval_specs(args) if args.eval_episodes > 0 else []
+    probe = make_env(config.env, config.env_kwargs)  # a bad env kwarg value raises here
+    try:
+        if eval_specs:
+            from agents.evaluate import prepare_policies
+
+            prepare_policies(probe, eval_specs)
+    finally:
+        probe.close()
+    ckpt: Path | None = None
+    if args.resume is not None:
+        ckpt, run_dir = find_resume_checkpoint(args)
+    else:
+        run_dir = _new_run_dir(args)
+        if run_dir.exists() and any(run_dir.iterdir()):
+            raise ValueError(f"out folder {str(run_dir)!r} exists and is not empty; use --resume auto to continue "
+                             "it, or choose another --out")
+
+    torch.set_num_threads(int(args.torch_threads))
+    set_random_seed(config.seed)
+    venv = _make_venv(config, args.vec_env)
+    tb_dir = str(run_dir / "tb") if args.tensorboard else None
+    try:
+        if ckpt is not None:
+            stats = vecnormalize_path(ckpt)
+            if config.normalize is not None:
+                venv = VecNormalize.load(str(stats), venv) if stats is not None else VecNormalize(
+                    venv, **config.normalize)
+                venv.training = True
+            try:
+                model = algo_cls.load(str(ckpt), env=venv, device=args.device, tensorboard_log=tb_dir,
+                                      verbose=args.verbose)
+            except (ValueError, KeyError) as exc:
+                raise ValueError(f"resume: {str(ckpt)!r} is not a {config.algo} checkpoint for {config.env} "
+                                 f"({exc})") from exc
+            buffer = ckpt.with_name(ckpt.name.replace("_steps.zip", "_steps.pkl"))
+            buffer = buffer.with_name(re.sub(r"_(\d+)_steps\.pkl$", r"_replay_buffer_\1_steps.pkl", buffer.name))
+            if hasattr(model, "load_replay_buffer") and buffer.is_file():
+                model.load_replay_buffer(str(buffer))
+        else:
+            if config.normalize is not None:
+                venv = VecNormalize(venv, **config.normalize)
+            n_actions = int(np.prod(venv.action_space.shape))
+            try:
+                model = algo_cls(config.policy, venv, seed=config.seed, device=args.device, tensorboard_log=tb_dir,
+                                 verbose=args.verbose, **_algo_kwargs(config, n_actions))
+            except (TypeError, AssertionError) as exc:
+                raise ValueError(f"hyperparameters of {config.algo} rejected: {exc}") from exc
+    except BaseException:
+        venv.close()
+        raise
+
+    # Everything is checked: from here on the run folder exists.
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "checkpoints").mkdir(exist_ok=True)
+        cmd = command if command is not None else shlex.join([Path(sys.argv[0]).name or "train.py", *sys.argv[1:]])
+        args_data = _plain(dataclasses.asdict(args))
+        suffix = "" if ckpt is None else f".resume-{int(model.num_timesteps)}"
+        with open(run_dir / f"args{suffix}.yml", "w", encoding="utf-8") as fh:
+            yaml.safe_dump(args_data, fh, sort_keys=False)
+        with open(run_dir / "config.yml", "w", encoding="utf-8") as fh:
+            yaml.safe_dump(config.as_yaml_data(), fh, sort_keys=False)
+        with open(run_dir / "command.txt", "a" if ckpt is not None else "w", encoding="utf-8") as fh:
+            fh.write(cmd + "\n")
+        checkpoint = CheckpointCallback(save_freq=max(int(args.checkpoint_freq) // config.n_envs, 1),
+                                        save_path=str(run_dir / "checkpoints"), name_prefix="model",
+                                        save_replay_buffer=hasattr(model, "replay_buffer"),
+                                        save_vecnormalize=config.normalize is not None)
+        remaining = config.n_timesteps - int(model.num_timesteps)
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=CallbackList([checkpoint, *callbacks]),
+                        reset_num_timesteps=ckpt is None, progress_bar=bool(args.progress_bar),
+                        tb_log_name=config.algo)
+        model_path = run_dir / "model.zip"
+        model.save(str(model_path))
+        if isinstance(model.get_env(), VecNormalize):
+            model.get_env().save(str(run_dir / "vecnormalize.pkl"))
+    finally:
+        venv.close()
+
+    result = TrainResult(run_dir=run_dir, model=model, config=config, model_path=model_path)
+    if eval_specs:
+        specs = [f"{config.algo}:{model_path}", *eval_specs]
+        labels = [f"{config.algo}:model.zip", *([None] * len(eval_specs))]
+        results = evaluate(config.env, specs, episodes=args.eval_episodes, seed=args.eval_seed,
+                           env_kwargs=config.env_kwargs, labels=labels, progress=bool(args.progress_bar),
+                           command=cmd, metadata={"training": {"algo": config.algo,
+                                                               "timesteps": int(model.num_timesteps),
+                                                               "n_envs": config.n_envs, "seed": config.seed,
+                                                               "run": str(run_dir)}})
+        result.report_dir = write_report(results, run_dir / "report")
+        result.results = results
+    return result
+
+
+def build_parser(prog: str = "train.py") -> argparse.ArgumentParser:
+    """The argument parser generated from :class:`TrainArgs`."""
+    parser = argparse.ArgumentParser(prog=prog, description=(__doc__ or "").split("\n\n")[0] + " " + DEFAULT_NOTE)
+    add_dataclass_arguments(parser, TrainArgs)
+    return parser
+
+
+def _summary_text(result: TrainResult) -> str:
+    from agents.report import _md_table, _table_rows, summarize
+
+    if result.results is None:
+        return ""
+    header, rows, _ = _table_rows(result.results, summarize(result.results))
+    return _md_table(header, rows)
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "train.py") -> int:
+    """Entry point of ``train.py`` (and ``vsenvs train``): parse, train, print where everything is. Invalid
+    arguments exit with status 2 and a message naming the valid choices."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(prog)
+    ns = parser.parse_args(argv)
+    try:
+        args = dataclass_from_namespace(TrainArgs, ns)
+        command = shlex.join([*prog.split(), *argv])
+        started = time.time()
+        result = train(args, command=command)
+    except ValueError as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    except KeyboardInterrupt:
+        print("\ninterrupted; continue with --resume auto (and the same --out)", file=sys.stderr)
+        return 130
+    print(f"run folder: {result.run_dir}")
+    print(f"model: {result.model_path} ({int(result.model.num_timesteps)} steps)")
+    if result.report_dir is not None:
+        print(f"report: {result.report_dir / 'report.md'} and report.html")
+        print(_summary_text(result))
+    print(f"wall time: {time.time() - started:.0f} s")
+    return 0
+

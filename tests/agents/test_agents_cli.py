@@ -1,0 +1,98 @@
+"""The ``vsenvs`` command: help, list, record."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import agents.record as record
+import vsenvs
+from agents.cli import main
+from vsenvs.camera import PinholeCamera
+
+
+def test_help_lists_every_subcommand(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for command in ("list", "bench", "report", "record", "speed", "train"):
+        assert command in out
+
+
+def test_no_arguments_prints_the_help(capsys):
+    assert main([]) == 0
+    assert "usage: vsenvs" in capsys.readouterr().out
+
+
+def test_list_prints_every_environment_and_baseline(capsys):
+    import baselines
+
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    for env_id in vsenvs.ENV_IDS:
+        assert sum(line.split()[0] == env_id for line in lines if line.strip()) == 1
+    for name in baselines.BASELINES:
+        assert sum(line.split()[0] == name for line in lines if line.strip()) == 1
+
+
+def test_record_writes_a_gif_with_both_views(tmp_path, capsys):
+    out = tmp_path / "ep.gif"
+    assert main(["record", "--env", "vsenvs/IBVSReach-v0", "--policy", "ibvs:interaction=mean", "--seed", "0",
+                 "--out", str(out), "--max-steps", "3", "--scale", "0.25", "--env-kwargs", "robot=free"]) == 0
+    gif = Image.open(out)
+    assert gif.n_frames == 4  # the reset frame and 3 steps
+    assert gif.size == (160 + 2 + 160, 120)  # camera view, separator, external view at the same height
+    assert "4 frames, 3 steps" in capsys.readouterr().out
+
+
+def test_draw_features_marks_the_pixels_of_the_features():
+    cam = PinholeCamera.default().scaled(160, 120)
+    img = np.full((120, 160, 3), 255, dtype=np.uint8)
+    info = {"features": np.array([0.0, 0.0, 0.2, 0.1]), "desired_features": np.array([-0.2, -0.1, 0.3, 0.2]),
+            "depths": np.array([0.5, 0.5])}
+    drawn = record.draw_features(img, cam, info)
+    assert drawn.shape == img.shape and np.all(img == 255)  # the input is not modified
+    for xy, colour in (((0.0, 0.0), 1), ((-0.2, -0.1), 0)):
+        u, v = cam.normalized_to_pixel(np.array(xy))
+        patch = drawn[int(v) - 4:int(v) + 5, int(u) - 4:int(u) + 5].astype(int)
+        # green discs for the measured features, red crosses for the desired ones
+        assert np.any(patch[..., colour] > patch[..., 2] + 100)
+    far = drawn[100:, :20]
+    assert np.all(far == 255)
+
+
+def test_unknown_video_format_fails_before_rendering(tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(record, "make_env", lambda *a, **k: calls.append(a))
+    with pytest.raises(SystemExit) as exc:
+        main(["record", "--env", "vsenvs/PointDepth-v0", "--policy", "random", "--out", str(tmp_path / "x.avi")])
+    assert exc.value.code == 2
+    assert ".gif, .mp4" in capsys.readouterr().err
+    assert calls == [] and list(tmp_path.iterdir()) == []
+
+
+def test_mp4_without_an_encoder_fails_before_rendering(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(record, "_mp4_available", lambda: False)
+    monkeypatch.setattr(record, "make_env", lambda *a, **k: calls.append(a))
+    with pytest.raises(ValueError, match="no MP4 encoder"):
+        record.record_episode("vsenvs/PointDepth-v0", "random", 0, tmp_path / "x.mp4")
+    assert calls == [] and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(not record._mp4_available(), reason="no MP4 encoder in this OpenCV build")
+def test_record_writes_an_mp4_when_an_encoder_exists(tmp_path):
+    import cv2
+
+    out = tmp_path / "ep.mp4"
+    info = record.record_episode("vsenvs/PointDepth-v0", "active-sfm", 1, out, env_kwargs={"robot": "free"},
+                                 max_steps=2, scale=0.25)
+    assert info["frames"] == 3
+    cap = cv2.VideoCapture(str(out))
+    try:
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+        assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 160 + 2 + 160
+    finally:
+        cap.release()
