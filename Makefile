@@ -29,7 +29,8 @@ train: $(STAMP)
 	$(PY) train.py
 
 bench: $(STAMP)
-	$(VENV)/bin/vsenvs speed
+	$(PY) -m pip install --quiet -e ".[dev,bench]"
+	$(VENV)/bin/vsenvs speed --json runs/speed.json
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -18,7 +18,7 @@ import platform
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +51,6 @@ class SpeedConfig:
     """environments whose batched vector env is compared with gymnasium's SyncVectorEnv"""
     num_envs: int = 256
     """copies in the vector-env comparison"""
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def _env_runner(env_id: str, steps: int, seed: int, **kwargs: Any) -> Callable[[], float]:

@@ -1,6 +1,6 @@
 """Print the README's environment section from the environments' docstrings (the README must quote them).
 
-    python tools/env_tables.py > /tmp/envs.md   # then paste between the markers of README.md
+    python tools/env_tables.py > envs.md   # then paste it over the tables in README.md
 
 tests/test_readme.py checks that every environment's observation table and reward text appear in README.md.
 """

@@ -14,16 +14,20 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import vsenvs
 
 OBS_MODES = ("features", "rgb", "rgb+features")
+#: Every registered id with its default arguments, plus the variants that change the observation or the observer.
+CASES = [(env_id, {}) for env_id in vsenvs.ENV_IDS] + [("vsenvs/PlaneStructure-v0", {"features": "moments"}),
+                                                       ("vsenvs/PointDepth-v0", {"observer": "ekf", "n_points": 3})]
+CASE_IDS = [env_id.split("/")[1] + "".join(f"-{k}={v}" for k, v in kw.items()) for env_id, kw in CASES]
 
 
 def _make(env_id: str, **kwargs):
     return gym.make(env_id, robot=kwargs.pop("robot", "free"), **kwargs)
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("env_id, kwargs", CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("obs_mode", OBS_MODES)
-def test_checkers_pass_without_warnings(env_id: str, obs_mode: str) -> None:
-    env = _make(env_id, obs_mode=obs_mode)
+def test_checkers_pass_without_warnings(env_id: str, kwargs: dict, obs_mode: str) -> None:
+    env = _make(env_id, obs_mode=obs_mode, **kwargs)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         gym_check_env(env.unwrapped, skip_render_check=True)
@@ -32,9 +36,9 @@ def test_checkers_pass_without_warnings(env_id: str, obs_mode: str) -> None:
     env.close()
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
-def test_random_steps_and_reward_terms(env_id: str) -> None:
-    env = _make(env_id)
+@pytest.mark.parametrize("env_id, kwargs", CASES, ids=CASE_IDS)
+def test_random_steps_and_reward_terms(env_id: str, kwargs: dict) -> None:
+    env = _make(env_id, **kwargs)
     env.action_space.seed(0)
     obs, info = env.reset(seed=0)
     for _ in range(300):
@@ -47,9 +51,9 @@ def test_random_steps_and_reward_terms(env_id: str) -> None:
     env.close()
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
-def test_same_seed_same_trajectory(env_id: str) -> None:
-    envs = [_make(env_id, pixel_noise=0.5), _make(env_id, pixel_noise=0.5)]
+@pytest.mark.parametrize("env_id, kwargs", CASES, ids=CASE_IDS)
+def test_same_seed_same_trajectory(env_id: str, kwargs: dict) -> None:
+    envs = [_make(env_id, pixel_noise=0.5, **kwargs), _make(env_id, pixel_noise=0.5, **kwargs)]
     rng = np.random.default_rng(3)
     actions = rng.uniform(-1, 1, size=(200, 6)).astype(np.float32)
     runs = []

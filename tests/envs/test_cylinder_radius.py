@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import warnings
-
 import cv2
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import vsenvs  # noqa: F401  (registers the ids)
 from vsenvs.camera import PinholeCamera
@@ -37,60 +33,6 @@ def _perpendicular(a: np.ndarray, speed: float) -> np.ndarray:
 def _line_distance_px(cam: PinholeCamera, line: np.ndarray, points_px: np.ndarray) -> np.ndarray:
     xy = cam.pixel_to_normalized(points_px)
     return np.abs(xy @ np.array([np.cos(line[1]), np.sin(line[1])]) - line[0]) * cam.fx
-
-
-@pytest.mark.parametrize("obs_mode", ["features", "rgb", "rgb+features"])
-def test_checkers_pass_without_warnings(obs_mode: str) -> None:
-    env = gym.make(ENV_ID, robot="free", obs_mode=obs_mode)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        gym_check_env(env.unwrapped, skip_render_check=True)
-        sb3_check_env(env.unwrapped, warn=True)
-    env.close()
-    env.close()
-
-
-def test_random_steps_stay_in_the_spaces() -> None:
-    env = gym.make(ENV_ID, robot="free", pixel_noise=0.5)
-    env.action_space.seed(2)
-    obs, info = env.reset(seed=2)
-    for _ in range(200):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        assert env.observation_space.contains(obs)
-        assert reward == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
-        assert info["features"].shape == (6,) and info["depths"].shape == (1,)
-        if terminated or truncated:
-            obs, info = env.reset()
-            assert info["visible"]  # drawn cylinders always start in view
-    env.close()
-    env.close()
-
-
-def test_same_seed_and_actions_give_identical_episodes() -> None:
-    actions = np.random.default_rng(6).uniform(-1, 1, size=(100, 6)).astype(np.float32)
-    runs = []
-    for _ in range(2):
-        env = gym.make(ENV_ID, robot="free", pixel_noise=1.0)
-        obs, info = env.reset(seed=12)
-        trace = [(obs, 0.0, info)]
-        for a in actions:
-            obs, r, term, trunc, info = env.step(a)
-            trace.append((obs, r, info))
-            if term or trunc:
-                obs, info = env.reset()
-                trace.append((obs, 0.0, info))
-        runs.append(trace)
-        env.close()
-    assert len(runs[0]) == len(runs[1])
-    for (o1, r1, i1), (o2, r2, i2) in zip(*runs):
-        np.testing.assert_array_equal(o1, o2)
-        assert r1 == r2
-        assert i1.keys() == i2.keys()
-        for key in i1:
-            if isinstance(i1[key], dict):
-                assert i1[key] == i2[key]
-            else:
-                np.testing.assert_array_equal(np.asarray(i1[key]), np.asarray(i2[key]), err_msg=key)
 
 
 def test_limb_lines_give_back_the_feature_and_the_axis() -> None:
@@ -277,16 +219,6 @@ def test_panda_smoke_run() -> None:
         assert not term
     np.testing.assert_allclose(info["camera_velocity"][:3], v, atol=2e-3)
     assert info["visible"] and info["sigma_min"] == pytest.approx(0.0025, rel=0.05)
-    env.close()
-
-
-@pytest.mark.parametrize("bad", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(5),
-                                 np.zeros((6, 1))])
-def test_bad_actions_raise(bad: np.ndarray) -> None:
-    env = gym.make(ENV_ID, robot="free")
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"shape \(6,\)|finite"):
-        env.step(bad)
     env.close()
 
 

@@ -246,8 +246,9 @@ class VisualServoEnv(gym.Env):
         self._meas = meas
         if meas.visible:
             self._update_observer(meas, self._last_twist)
-        est_err = self._estimation()[0]
-        task_err = self._task(meas)[0]
+        estimation = self._estimation()
+        task = self._task(meas)
+        est_err, task_err = estimation[0], task[0]
         terms = self._reward_terms(est_err, task_err, a, meas.visible)
         reward = float(sum(terms.values()))
         if meas.visible and self._success_now(est_err, task_err):
@@ -256,7 +257,7 @@ class VisualServoEnv(gym.Env):
             self._hold = 0.0
         success = self._hold >= self.success_hold_time - 1e-9
         failure = not meas.visible
-        info = self._info(meas, terms, success=success)
+        info = self._info(meas, terms, success=success, estimation=estimation, task=task)
         return self._observation(meas), reward, bool(success or failure), False, info
 
     @staticmethod
@@ -293,9 +294,10 @@ class VisualServoEnv(gym.Env):
     def _render_obs(self) -> np.ndarray:
         return self.sim.render(self.obs_camera, self.robot.camera_pose())
 
-    def _info(self, meas: Measurement, terms: dict[str, float] | None, success: bool = False) -> dict[str, Any]:
-        est_err, estimate, true_value, sigma_min = self._estimation()
-        task_err, desired = self._task(meas)
+    def _info(self, meas: Measurement, terms: dict[str, float] | None, success: bool = False,
+              estimation: tuple | None = None, task: tuple | None = None) -> dict[str, Any]:
+        est_err, estimate, true_value, sigma_min = self._estimation() if estimation is None else estimation
+        task_err, desired = self._task(meas) if task is None else task
         if terms is None:
             terms = {name: 0.0 for name in self.reward_term_names}
         info = {

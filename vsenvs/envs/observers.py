@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from vsenvs._checks import as_array
 from vsenvs.camera import PinholeCamera
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.ekf import PointDepthEKF
-from vsenvs.estimators.sfm_models import PerspectivePointsModel
+from vsenvs.estimators.sfm_models import PerspectivePointsModel, SfMModel
 
 __all__ = ["POINT_OBSERVERS", "DEFAULT_POINT_ALPHA", "point_model", "make_point_observer", "point_chi"]
 
@@ -56,3 +57,35 @@ DEFAULT_PLANE_POINTS_ALPHA = 3600.0
 #: (A, B), whose modes then have w_n = sqrt(alpha) sigma ~ 1.7 rad/s; a larger alpha speeds them up but amplifies the
 #: pixel noise (measured: 0.5 px of noise leaves a 2-13 % plane error with alpha = 3e6, 3-13 % with 1e7).
 DEFAULT_PLANE_MOMENTS_ALPHA = 3.0e6
+
+
+def make_radius_observer(model: SfMModel, radius: float, options: dict, rng: np.random.Generator,
+                         gain: float | None, default_alpha: float, s0: np.ndarray) -> ActiveSfMObserver:
+    """The active-SfM observer of one inverse radius chi = 1/R (sphere, cylinder), reset from ``options`` or drawn.
+
+    ``options["initial_estimate"]`` (one 1/R-hat > 0, in 1/m) sets the initial estimate; otherwise it is the true
+    one times :func:`~vsenvs.envs.point_depth.draw_initial_factor`. ``s0`` is the first measurement (ignored when
+    not finite: the target was not seen).
+    """
+    from vsenvs.envs.point_depth import draw_initial_factor
+
+    if "initial_estimate" in options:
+        chi0 = np.atleast_1d(as_array("options['initial_estimate']", options["initial_estimate"]))
+        if chi0.shape != (1,) or chi0[0] <= 0.0:
+            raise ValueError(f"options['initial_estimate'] must be one inverse radius 1/R-hat > 0 (1/m), got "
+                             f"{chi0.tolist()}")
+    else:
+        chi0 = (1.0 / radius) * draw_initial_factor(rng, 1)
+    observer = ActiveSfMObserver(model, alpha=default_alpha if gain is None else gain)
+    observer.reset(chi0, measurement=s0 if np.all(np.isfinite(s0)) else None)
+    return observer
+
+
+def radius_estimation(observer: ActiveSfMObserver, model: SfMModel, radius: float, s: np.ndarray, visible: bool,
+                      v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """(relative error |chi-hat - chi| / chi, chi-hat (1,), chi (1,), sigma_min at the measured s and velocity v)."""
+    chi = np.array([1.0 / radius])
+    chi_hat = observer.estimate
+    err = float(abs(chi_hat[0] - chi[0]) / chi[0])
+    sigma = model.sigma_min(s, v) if visible else 0.0
+    return err, chi_hat, chi, float(sigma)

@@ -11,7 +11,6 @@ from vsenvs.camera import PinholeCamera
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import ellipse_from_mask, marker_mask, mask_touches_border
-from vsenvs.envs.point_depth import draw_initial_factor
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import SphereModel
 from vsenvs.features import project_sphere, sphere_feature_from_ellipse
@@ -227,28 +226,16 @@ class SphereRadiusEnv(VisualServoEnv):
 
     # -------------------------------------------------------------- observer
     def _reset_observer(self) -> None:
-        chi = 1.0 / self._radius
-        if "initial_estimate" in self._options:
-            chi0 = np.atleast_1d(as_array("options['initial_estimate']", self._options["initial_estimate"]))
-            if chi0.shape != (1,) or chi0[0] <= 0.0:
-                raise ValueError(f"options['initial_estimate'] must be one inverse radius 1/R-hat > 0 (1/m), got "
-                                 f"{chi0.tolist()}")
-        else:
-            chi0 = chi * draw_initial_factor(self.np_random, 1)
-        alpha = observers.DEFAULT_SPHERE_ALPHA if self.observer_gain is None else self.observer_gain
-        self.observer = ActiveSfMObserver(self.structure_model, alpha=alpha)
-        s0 = self._meas.s
-        self.observer.reset(chi0, measurement=s0 if np.all(np.isfinite(s0)) else None)
+        self.observer = observers.make_radius_observer(self.structure_model, self._radius, self._options,
+                                                       self.np_random, self.observer_gain,
+                                                       observers.DEFAULT_SPHERE_ALPHA, self._meas.s)
 
     def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
         self.observer.update(meas.s, twist, self.dt)
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
-        chi = np.array([1.0 / self._radius])
-        chi_hat = self.observer.estimate
-        err = float(abs(chi_hat[0] - chi[0]) / chi[0])
-        sigma = self.structure_model.sigma_min(self._meas.s, self._last_twist[:3]) if self._meas.visible else 0.0
-        return err, chi_hat, chi, float(sigma)
+        return observers.radius_estimation(self.observer, self.structure_model, self._radius, self._meas.s,
+                                           self._meas.visible, self._last_twist[:3])
 
     def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
         """(sigma_min, d sigma_min / d v (3,)) of the sphere model for a linear velocity v (3,) in m/s:
