@@ -152,6 +152,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
         self.sim.add_plane("target", self._wMo, size=(0.3, 0.22), points=TARGET_POINTS[:, :2], point_radius=0.012,
                            point_rgba=MARKER_RGBA)
         self._u_prev = np.zeros(6)
+        self._applied_prev = np.zeros(6)
         self._imu_mean = np.zeros(6)
         self._pose_meas: np.ndarray | None = None
 
@@ -200,7 +201,6 @@ class VisualInertialCalibEnv(VisualServoEnv):
         u_new = self.action_to_twist(a)
         n = self.imu_substeps
         h = self.dt / n
-        u_dot = (u_new - self._u_prev) / self.dt
         bMc = self.imu.bMc
         applied = np.zeros(6)
         readings = np.zeros(6)
@@ -209,7 +209,12 @@ class VisualInertialCalibEnv(VisualServoEnv):
             wMc0 = self.robot.camera_pose()
             result = self.robot.apply_camera_twist(u_mid, h)
             applied += result.applied / n
-            # The IMU is sampled at the middle of the sub-step, as the observer's midpoint prediction assumes.
+            # The true motion: the realised twist is constant within a sub-step, so the velocity change from the
+            # previous sub-step is the sample's (mean) acceleration; the IMU is sampled at the middle of the
+            # sub-step, as the observer's midpoint prediction assumes. Using the realised twists (not the
+            # commanded ramp) keeps the readings true when the arm cannot follow the command.
+            u_dot = (result.applied - self._applied_prev) / h
+            self._applied_prev = result.applied
             wMc1 = self.robot.camera_pose()
             wMc_mid = _midpose(wMc0, wMc1)
             reading = self.imu.measure(*body_motion(wMc_mid, result.applied, u_dot, bMc))
