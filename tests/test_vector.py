@@ -9,17 +9,16 @@ import pytest
 import vsenvs  # noqa: F401
 from vsenvs.vector import make_vec, to_sb3
 
+CASES = [("vsenvs/PointDepth-v0", {}), ("vsenvs/PointDepth-v0", {"pixel_noise": 0.5, "n_points": 3}),
+         ("vsenvs/IBVSReach-v0", {"pixel_noise": 0.5}), ("vsenvs/ActiveIBVS-v0", {})]
 
-def _sync(n: int, **kwargs):
-    return gym.vector.SyncVectorEnv([lambda: gym.make("vsenvs/PointDepth-v0", robot="free", **kwargs)] * n)
 
-
-@pytest.mark.parametrize("kwargs", [{}, {"pixel_noise": 0.5, "n_points": 3}])
+@pytest.mark.parametrize("env_id, kwargs", CASES)
 @pytest.mark.parametrize("mode", ["next_step", "same_step"])
-def test_trajectories_equal_sync_vector_env(kwargs: dict, mode: str) -> None:
+def test_trajectories_equal_sync_vector_env(env_id: str, kwargs: dict, mode: str) -> None:
     n = 8
-    batched = make_vec("vsenvs/PointDepth-v0", num_envs=n, autoreset_mode=mode, **kwargs)
-    sync = gym.vector.SyncVectorEnv([lambda: gym.make("vsenvs/PointDepth-v0", robot="free", **kwargs)] * n,
+    batched = make_vec(env_id, num_envs=n, autoreset_mode=mode, **kwargs)
+    sync = gym.vector.SyncVectorEnv([lambda: gym.make(env_id, robot="free", **kwargs)] * n,
                                     autoreset_mode={"next_step": gym.vector.AutoresetMode.NEXT_STEP,
                                                     "same_step": gym.vector.AutoresetMode.SAME_STEP}[mode])
     ob, ib = batched.reset(seed=11)
@@ -36,7 +35,7 @@ def test_trajectories_equal_sync_vector_env(kwargs: dict, mode: str) -> None:
         np.testing.assert_allclose(rb[1], rs[1], rtol=0, atol=1e-9)
         np.testing.assert_array_equal(rb[2], rs[2])
         np.testing.assert_array_equal(rb[3], rs[3])
-        for key in ("estimation_error", "sigma_min", "is_success", "visible"):
+        for key in ("estimation_error", "sigma_min", "is_success", "visible", "task_error"):
             np.testing.assert_allclose(rb[4][key], rs[4][key], rtol=0, atol=1e-9, err_msg=key)
         if mode == "same_step" and "final_obs" in rs[4]:
             done = rs[4]["_final_obs"]
@@ -50,7 +49,7 @@ def test_trajectories_equal_sync_vector_env(kwargs: dict, mode: str) -> None:
 
 def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="vsenvs/PointDepth-v0"):
-        make_vec("vsenvs/IBVSReach-v0", num_envs=2)
+        make_vec("vsenvs/SphereRadius-v0", num_envs=2)
     with pytest.raises(ValueError, match="'free'"):
         make_vec("vsenvs/PointDepth-v0", num_envs=2, robot="panda")
     with pytest.raises(ValueError, match="num_envs"):

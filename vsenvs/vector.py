@@ -1,8 +1,9 @@
 """Batched vector environments for the free-flying camera: N copies stepped in one set of numpy operations.
 
 ``make_vec("vsenvs/PointDepth-v0", num_envs=256)`` returns a :class:`gymnasium.vector.VectorEnv` whose copies have
-the semantics of ``gym.make("vsenvs/PointDepth-v0", robot="free", ...)`` (the same random draws from the same
-seeds, the same observer, reward, termination and time limit) and the seeding and autoreset of gymnasium's
+the semantics of ``gym.make("vsenvs/PointDepth-v0", robot="free", ...)`` (likewise for the reach environments:
+the same random draws from the same seeds, the same observer, reward, termination and time limit) and the
+seeding and autoreset of gymnasium's
 ``SyncVectorEnv`` (``reset(seed=s)`` seeds copy i with ``s + i``; ``autoreset_mode`` "next_step" by default, or
 "same_step"). The per-copy work is batched: the SE(3) integration of the camera poses, the projection of the
 points, the observer's RK4 sub-steps (each copy keeps its own number of sub-steps, as the single environment
@@ -11,9 +12,10 @@ chooses it), the reward and the observation. Resets draw from each copy's own ge
 Trajectories equal those of ``SyncVectorEnv`` over ``gym.make(env_id, robot="free", ...)`` for the same seeds and
 actions to within floating-point rounding of batched linear algebra (tests/test_vector.py: 1e-12).
 
-Supported: ``vsenvs/PointDepth-v0`` with ``obs_mode="features"``, ``measurement="projection"``,
-``observer="active-sfm"`` (any ``n_points``, ``dt``, ``pixel_noise``, ``camera``, speed bounds, reward weights,
-``observer_gain``). :func:`to_sb3` adapts the result to stable-baselines3's ``VecEnv``.
+Supported: ``vsenvs/PointDepth-v0``, ``vsenvs/IBVSReach-v0`` and ``vsenvs/ActiveIBVS-v0`` with
+``obs_mode="features"``, ``measurement="projection"``, ``observer="active-sfm"`` (any ``dt``, ``pixel_noise``,
+``camera``, speed bounds, reward weights, ``observer_gain``; ``n_points`` for PointDepth); no reset options.
+:func:`to_sb3` adapts the result to stable-baselines3's ``VecEnv``.
 
 Info: ``estimation_error``, ``sigma_min``, ``is_success``, ``visible``, ``time``, ``task_error``, each an (N,) array
 with its ``_key`` mask, as ``SyncVectorEnv`` merges them; with "same_step", ``final_obs`` and ``final_info`` as well.
@@ -31,6 +33,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from vsenvs._checks import check_choice
+from vsenvs.envs.ibvs_reach import (
+    DEFAULT_CDMO,
+    SQUARE_POINTS,
+    ActiveIBVSEnv,
+    IBVSReachEnv,
+    draw_cMo,
+    draw_common_initial_chi,
+)
 from vsenvs.envs.measure import project_points
 from vsenvs.envs.observers import DEFAULT_POINT_ALPHA
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
@@ -40,7 +50,7 @@ from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
 
 __all__ = ["make_vec", "BatchedPointDepthEnv", "to_sb3", "SUPPORTED_ENV_IDS"]
 
-SUPPORTED_ENV_IDS = ("vsenvs/PointDepth-v0",)
+SUPPORTED_ENV_IDS = ("vsenvs/PointDepth-v0", "vsenvs/IBVSReach-v0", "vsenvs/ActiveIBVS-v0")
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 _INFO_KEYS = ("estimation_error", "sigma_min", "is_success", "visible", "time", "task_error")
 
@@ -61,7 +71,7 @@ def make_vec(env_id: str, num_envs: int, robot: str = "free", autoreset_mode: st
     mode = check_choice("autoreset_mode", autoreset_mode, ("next_step", "same_step"))
     if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-    return BatchedPointDepthEnv(int(num_envs), _MODES[mode], **kwargs)
+    return BatchedPointDepthEnv(int(num_envs), _MODES[mode], env_id=env_id, **kwargs)
 
 
 def _exp_se3_batch(xi: np.ndarray) -> np.ndarray:
@@ -94,17 +104,26 @@ def _fast_root(D: np.ndarray, lam: np.ndarray) -> np.ndarray:
     return np.where(disc >= 0.0, 0.5 * (D + np.sqrt(np.maximum(disc, 0.0))), lam)
 
 
+_CLASSES = {"vsenvs/PointDepth-v0": PointDepthEnv, "vsenvs/IBVSReach-v0": IBVSReachEnv,
+            "vsenvs/ActiveIBVS-v0": ActiveIBVSEnv}
+
+
 class BatchedPointDepthEnv(VectorEnv):
-    """``num_envs`` copies of PointDepth-v0 with the free camera, stepped together (see the module docstring)."""
+    """``num_envs`` copies of a point environment (PointDepth-v0, IBVSReach-v0, ActiveIBVS-v0) with the free camera,
+    stepped together (see the module docstring)."""
 
     def __init__(self, num_envs: int, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
-                 **kwargs: Any) -> None:
+                 env_id: str = "vsenvs/PointDepth-v0", **kwargs: Any) -> None:
         for key, allowed in (("obs_mode", "features"), ("measurement", "projection"), ("observer", "active-sfm")):
             if key in kwargs:
                 check_choice(key, kwargs[key], (allowed,))
         # One prototype validates the arguments exactly as gym.make would and resolves every default.
-        proto = PointDepthEnv(robot="free", **kwargs)
+        check_choice("env_id", env_id, SUPPORTED_ENV_IDS)
+        proto = _CLASSES[env_id](robot="free", **kwargs)
         proto.close()
+        self.env_id = env_id
+        self._reach = isinstance(proto, IBVSReachEnv)
+        self._needs_estimate = bool(getattr(proto, "needs_estimate", False))
         self._proto = proto
         self.num_envs = num_envs
         self.autoreset_mode = autoreset_mode
@@ -114,7 +133,7 @@ class BatchedPointDepthEnv(VectorEnv):
         self.single_action_space = proto.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.max_episode_steps = gym.spec("vsenvs/PointDepth-v0").max_episode_steps
+        self.max_episode_steps = gym.spec(env_id).max_episode_steps
         self.n_points = proto.n_points
         self.camera = proto.camera
         self.dt = proto.dt
@@ -136,6 +155,7 @@ class BatchedPointDepthEnv(VectorEnv):
         self._hold = np.zeros(B)
         self._elapsed = np.zeros(B, dtype=np.int64)
         self._autoreset = np.zeros(B, dtype=bool)
+        self._s_star = np.zeros((B, 2 * N))
         self._observer_params: tuple[float, float, float, float, float, int] | None = None
         self._model = PerspectivePointsModel(N)
         self._scale = np.concatenate([np.full(3, self.vmax), np.full(3, self.wmax)])
@@ -148,18 +168,26 @@ class BatchedPointDepthEnv(VectorEnv):
             self._rngs[i], _ = seeding.np_random(seed)
         rng = self._rngs[i]
         n = self.n_points
-        xy = rng.uniform(-0.25, 0.25, size=(n, 2))
-        Z = rng.uniform(0.5, 1.0, size=n)
-        cP = np.column_stack([xy * Z[:, None], Z])
         wMc = DEFAULT_CAMERA_POSE.copy()
+        if self._reach:
+            # IBVSReachEnv._spawn: the square target at a drawn cMo (the free camera reaches every goal).
+            cMo = draw_cMo(rng, self.camera, SQUARE_POINTS, DEFAULT_CDMO, lambda _: True)
+            wMo = wMc @ cMo
+            self._wP[i] = (wMo[:3, :3] @ SQUARE_POINTS.T).T + wMo[:3, 3]
+            cdP = (DEFAULT_CDMO[:3, :3] @ SQUARE_POINTS.T).T + DEFAULT_CDMO[:3, 3]
+            self._s_star[i] = self.camera.project(cdP).normalized.reshape(-1)
+        else:
+            xy = rng.uniform(-0.25, 0.25, size=(n, 2))
+            Z = rng.uniform(0.5, 1.0, size=n)
+            cP = np.column_stack([xy * Z[:, None], Z])
+            self._wP[i] = (wMc[:3, :3] @ cP.T).T + wMc[:3, 3]
         self._wMc[i] = wMc
-        self._wP[i] = (wMc[:3, :3] @ cP.T).T + wMc[:3, 3]
         cPm = (self._wP[i] - wMc[:3, 3]) @ wMc[:3, :3]
         xy_m, _, visible = project_points(self.camera, cPm, self._proto.pixel_noise, rng, self._proto.border_margin)
         self._s[i] = xy_m
         self._visible[i] = visible
         chi = 1.0 / cPm[:, 2]
-        self._chi[i] = chi * draw_initial_factor(rng, n)
+        self._chi[i] = draw_common_initial_chi(rng, chi) if self._reach else chi * draw_initial_factor(rng, n)
         self._s_prev[i] = xy_m
         self._s_hat[i] = xy_m.reshape(-1)
         self._twist[i] = 0.0
@@ -298,11 +326,17 @@ class BatchedPointDepthEnv(VectorEnv):
         self._measure(go)
         self._update_observer(go & self._visible, self._s, self._twist)
         err, sigma = self._estimation()
+        task = self._task_error()
         w = self.weights
         effort = -w["effort"] * np.einsum("bi,bi->b", a, a) / 6.0
         vis = -w["visibility"] * np.where(self._visible, 0.0, 1.0)
-        r = ((0 + (-w["estimation"] * np.minimum(err, 2.0))) + (-w["task"] * 0.0)) + effort + vis
-        ok = self._visible & (err < self._proto.estimation_tolerance)
+        r = ((0 + (-w["estimation"] * np.minimum(err, 2.0))) + (-w["task"] * np.minimum(task, 2.0))) + effort + vis
+        if self._reach:
+            ok = self._visible & (task < self._proto.task_tolerance)
+            if self._needs_estimate:
+                ok &= err < self._proto.estimation_tolerance
+        else:
+            ok = self._visible & (err < self._proto.estimation_tolerance)
         self._hold[go] = np.where(ok, self._hold + self.dt, 0.0)[go]
         success = self._hold >= self._proto.success_hold_time - 1e-9
         self._elapsed[go] += 1
@@ -331,19 +365,32 @@ class BatchedPointDepthEnv(VectorEnv):
         sigma = np.where(self._visible, np.min(np.sum(r * r, axis=2), axis=1), 0.0)
         return err, sigma
 
+    def _task_error(self) -> np.ndarray:
+        """||s - s*|| on the true (noise-free) projection, as IBVSReachEnv._task; 0 for estimation-only envs."""
+        if not self._reach:
+            return np.zeros(self.num_envs)
+        cP = self._points_camera()
+        Z = cP[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = cP[..., :2] / np.where(Z > 0.0, Z, np.nan)[..., None]
+        d = xy.reshape(self.num_envs, -1) - self._s_star
+        finite = np.all(np.isfinite(d), axis=1)
+        return np.where(finite, np.sqrt(np.einsum("bi,bi->b", np.nan_to_num(d), np.nan_to_num(d))), 2.0)
+
     def _observation(self) -> np.ndarray:
         s = np.nan_to_num(self._s.reshape(self.num_envs, -1), nan=0.0)
         chi = self._chi
         with np.errstate(divide="ignore"):
             z = np.where(chi > 1e-6, 1.0 / np.maximum(chi, 1e-6), np.inf)
-        f = np.concatenate([s, np.clip(z, 0.0, 5.0), self._twist / self._scale], axis=1).astype(np.float32)
+        parts = [s, s - self._s_star] if self._reach else [s]
+        f = np.concatenate(parts + [np.clip(z, 0.0, 5.0), self._twist / self._scale], axis=1).astype(np.float32)
         return np.clip(f, self._low, self._high)
 
     def _infos(self, mask: np.ndarray, success: np.ndarray | None = None) -> dict[str, Any]:
         err, sigma = self._estimation()
         values = {"estimation_error": err, "sigma_min": sigma,
                   "is_success": np.zeros(self.num_envs, dtype=bool) if success is None else success.copy(),
-                  "visible": self._visible.copy(), "time": self._t.copy(), "task_error": np.zeros(self.num_envs)}
+                  "visible": self._visible.copy(), "time": self._t.copy(), "task_error": self._task_error()}
         infos: dict[str, Any] = {}
         for key in _INFO_KEYS:
             infos[key] = values[key]

@@ -2,21 +2,53 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
 
 from vsenvs._checks import as_array
+from vsenvs.camera import PinholeCamera
 from vsenvs.envs.base import Measurement
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
 from vsenvs.geometry import check_pose, exp_so3, inverse
 
-__all__ = ["IBVSReachEnv", "ActiveIBVSEnv", "SQUARE_POINTS", "DEFAULT_CDMO"]
+__all__ = ["IBVSReachEnv", "ActiveIBVSEnv", "SQUARE_POINTS", "DEFAULT_CDMO", "draw_cMo", "draw_common_initial_chi"]
 
 #: The target: a square of side 0.1 m in the plane z = 0 of the target frame o (metres).
 SQUARE_POINTS = np.array([[-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.05, 0.05, 0.0], [-0.05, 0.05, 0.0]])
 #: Desired pose of the target in the camera frame: facing the camera, 0.5 m ahead.
 DEFAULT_CDMO = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.5], [0.0, 0.0, 0.0, 1.0]])
+
+
+def draw_cMo(rng: np.random.Generator, camera: PinholeCamera, model_points: np.ndarray, cdMo: np.ndarray,
+             reachable: Callable[[np.ndarray], bool]) -> np.ndarray:
+    """Initial pose of the target: ``cdMo`` displaced by a translation uniform in [-0.1, 0.1]^2 x [-0.1, 0.25] m and
+    a rotation of angle uniform in [0, 30] degrees about a uniform axis, redrawn until every point is 20 px inside
+    the image (and 0.1 m ahead) and ``reachable(cMo)`` holds (the arm can reach the goal)."""
+    for _ in range(1000):
+        t = rng.uniform([-0.1, -0.1, -0.1], [0.1, 0.1, 0.25])
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = np.radians(rng.uniform(0.0, 30.0))
+        cMo = cdMo.copy()
+        cMo[:3, :3] = exp_so3(axis * angle) @ cdMo[:3, :3]
+        cMo[:3, 3] = cdMo[:3, 3] + t
+        cP = (cMo[:3, :3] @ model_points.T).T + cMo[:3, 3]
+        proj = camera.project(cP)
+        if not (np.all(cP[:, 2] > 0.1) and np.all(camera.in_image(proj.pixels, margin=20.0))):
+            continue
+        if reachable(cMo):
+            return cMo
+    raise RuntimeError("could not draw a visible, reachable initial pose in 1000 tries")
+
+
+def draw_common_initial_chi(rng: np.random.Generator, chi: np.ndarray) -> np.ndarray:
+    """One common inverse-depth guess for every point (a rough distance to the target): the true mean depth times a
+    single factor of :func:`draw_initial_factor`, so the initial estimate is a fronto-parallel plane at the wrong
+    distance."""
+    factor = draw_initial_factor(rng, 1)[0]
+    return np.full_like(chi, factor / np.mean(1.0 / chi))
 
 
 class IBVSReachEnv(PointDepthEnv):
@@ -92,23 +124,9 @@ class IBVSReachEnv(PointDepthEnv):
         return low, high
 
     def _draw_cMo(self, cdMo: np.ndarray) -> np.ndarray:
-        for _ in range(1000):
-            t = self.np_random.uniform([-0.1, -0.1, -0.1], [0.1, 0.1, 0.25])
-            axis = self.np_random.normal(size=3)
-            axis /= np.linalg.norm(axis)
-            angle = np.radians(self.np_random.uniform(0.0, 30.0))
-            cMo = cdMo.copy()
-            cMo[:3, :3] = exp_so3(axis * angle) @ cdMo[:3, :3]
-            cMo[:3, 3] = cdMo[:3, 3] + t
-            cP = (cMo[:3, :3] @ self.model_points.T).T + cMo[:3, 3]
-            proj = self.camera.project(cP)
-            if not (np.all(cP[:, 2] > 0.1) and np.all(self.camera.in_image(proj.pixels, margin=20.0))):
-                continue
-            # The goal camera pose wMc* = wMc cMo cdMo^-1 must be reachable by the arm with joint margin.
-            wMc_goal = self.robot.camera_pose() @ cMo @ inverse(cdMo)
-            if self.robot.can_reach(wMc_goal):
-                return cMo
-        raise RuntimeError("could not draw a visible initial pose in 1000 tries")
+        wMc = self.robot.camera_pose()
+        return draw_cMo(self.np_random, self.camera, self.model_points, cdMo,
+                        lambda cMo: self.robot.can_reach(wMc @ cMo @ inverse(cdMo)))
 
     def _spawn(self, options: dict[str, Any]) -> None:
         if "points" in options:
@@ -131,10 +149,7 @@ class IBVSReachEnv(PointDepthEnv):
         self._options = options
 
     def _draw_initial_chi(self, chi: np.ndarray) -> np.ndarray:
-        # One common guess for the four points (a rough distance to the target): the true mean depth times a
-        # single factor, so the initial estimate is a fronto-parallel plane at the wrong distance.
-        factor = draw_initial_factor(self.np_random, 1)[0]
-        return np.full_like(chi, factor / np.mean(1.0 / chi))
+        return draw_common_initial_chi(self.np_random, chi)
 
     def cMo(self) -> np.ndarray:
         """(4, 4) true current pose of the target in the camera frame."""
