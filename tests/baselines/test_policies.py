@@ -274,8 +274,8 @@ def test_vi_excitation_keeps_the_cross_product_large() -> None:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_vi_excitation_calibrates_the_camera_to_imu_rotation(seed: int) -> None:
-    """The estimator issue's figure, reached through the env: R^B_C error below 0.1 degree within 40 s from a
-    3-6 degree start, and the biases with it."""
+    """The observer's calibration figure (tests/estimators) reached through the env: R^B_C error below 0.1 degree
+    within 40 s from a 3-6 degree start, and the biases with it."""
     env = make("vsenvs/VisualInertialCalib-v0")
     policy = make_baseline("vi-excitation", env)
     infos, _ = run(env, policy, seed, 800)
