@@ -11,7 +11,7 @@ import numpy as np
 
 from vsenvs.camera import PinholeCamera
 
-__all__ = ["project_points", "detect_markers", "blob_moments", "marker_mask"]
+__all__ = ["project_points", "detect_markers", "marker_mask"]
 
 
 def project_points(camera: PinholeCamera, cP: np.ndarray, noise_px: float, rng: np.random.Generator,
@@ -79,16 +79,6 @@ def detect_markers(rgb: np.ndarray, color: tuple[float, float, float], predicted
     return blobs[choice], True
 
 
-def blob_moments(rgb: np.ndarray, color: tuple[float, float, float]) -> dict[str, float] | None:
-    """Raw spatial moments (pixels) of the pixels of one colour, as ``cv2.moments`` returns them; None if empty."""
-    mask = marker_mask(rgb, color)
-    m = cv2.moments(mask, binaryImage=True)
-    if m["m00"] <= 0.0:
-        return None
-    return m
-
-
-# ---------------------------------------------------------------------- ellipses, lines and polygons in masks
 def mask_touches_border(mask: np.ndarray, margin: float) -> bool:
     """True when a pixel of the mask lies closer than ``margin`` pixels to the image border (the blob may be cut)."""
     k = max(int(np.ceil(margin)), 1)
