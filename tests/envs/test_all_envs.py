@@ -37,17 +37,19 @@ def test_checkers_pass_without_warnings(env_id: str, kwargs: dict, obs_mode: str
 
 
 @pytest.mark.parametrize("env_id, kwargs", CASES, ids=CASE_IDS)
-def test_random_steps_and_reward_terms(env_id: str, kwargs: dict) -> None:
-    env = _make(env_id, **kwargs)
+@pytest.mark.parametrize("obs_mode", OBS_MODES)
+def test_1000_random_steps_and_reward_terms(env_id: str, kwargs: dict, obs_mode: str) -> None:
+    env = _make(env_id, obs_mode=obs_mode, **kwargs)
     env.action_space.seed(0)
     obs, info = env.reset(seed=0)
-    for _ in range(300):
+    for _ in range(1000):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
         assert reward == sum(info["reward_terms"].values())
         assert np.isfinite(reward)
         if terminated or truncated:
             obs, info = env.reset()
+    env.close()
     env.close()
 
 
