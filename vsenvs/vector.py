@@ -211,7 +211,7 @@ class BatchedPointDepthEnv(VectorEnv):
             self._reset_copy(i, s)
         self._autoreset[:] = False
         obs = self._observation()
-        return obs, self._infos(np.ones(self.num_envs, dtype=bool))
+        return obs, self._infos()
 
     # ------------------------------------------------------------------ batched step
     def _observer_settings(self) -> tuple[float, float, float, float, float, int]:
@@ -344,7 +344,7 @@ class BatchedPointDepthEnv(VectorEnv):
         terminated[go] = (success | ~self._visible)[go]
         truncated[go] = (self._elapsed >= self.max_episode_steps)[go]
         obs = self._observation()
-        infos = self._infos(go, success=success)
+        infos = self._infos(success=success, values=(err, sigma, task))
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             final_obs, final_info = obs.copy(), infos
@@ -352,7 +352,7 @@ class BatchedPointDepthEnv(VectorEnv):
                 self._reset_copy(i, None)
             # As SyncVectorEnv: a finished copy reports its reset observation and info, the last ones go in final_*.
             obs = np.where(done[:, None], self._observation(), obs)
-            infos = self._infos(go, success=np.where(done, False, success))
+            infos = self._infos(success=np.where(done, False, success))
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._autoreset = done
@@ -386,14 +386,20 @@ class BatchedPointDepthEnv(VectorEnv):
         f = np.concatenate(parts + [np.clip(z, 0.0, 5.0), self._twist / self._scale], axis=1).astype(np.float32)
         return np.clip(f, self._low, self._high)
 
-    def _infos(self, mask: np.ndarray, success: np.ndarray | None = None) -> dict[str, Any]:
-        err, sigma = self._estimation()
-        values = {"estimation_error": err, "sigma_min": sigma,
+    def _infos(self, success: np.ndarray | None = None,
+               values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
+        """Info arrays; ``values`` = (estimation error, sigma_min, task error) when the step already has them."""
+        if values is None:
+            err, sigma = self._estimation()
+            task = self._task_error()
+        else:
+            err, sigma, task = values
+        arrays = {"estimation_error": err, "sigma_min": sigma,
                   "is_success": np.zeros(self.num_envs, dtype=bool) if success is None else success.copy(),
-                  "visible": self._visible.copy(), "time": self._t.copy(), "task_error": self._task_error()}
+                  "visible": self._visible.copy(), "time": self._t.copy(), "task_error": task}
         infos: dict[str, Any] = {}
         for key in _INFO_KEYS:
-            infos[key] = values[key]
+            infos[key] = arrays[key]
             infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
         return infos
 

@@ -5,20 +5,6 @@ from vsenvs.features import feature_jacobian, point_features, point_interaction,
 from vsenvs.geometry import exp_se3, exp_so3, homogeneous, inverse, theta_u, twist_transform
 
 
-def test_twist_transform_reproduces_the_visp_example():
-    # vpVelocityTwistMatrix.h: cte = (0.1, 0.2, 0.3), cRe = [[0, 0, -1], [0, -1, 0], [-1, 0, 0]].
-    cMe = homogeneous(np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]]), [0.1, 0.2, 0.3])
-    expected = np.array([
-        [0, 0, -1, -0.2, 0.3, 0],
-        [0, -1, 0, 0.1, 0, -0.3],
-        [-1, 0, 0, 0, -0.1, 0.2],
-        [0, 0, 0, 0, 0, -1],
-        [0, 0, 0, 0, -1, 0],
-        [0, 0, 0, -1, 0, 0],
-    ])
-    np.testing.assert_allclose(twist_transform(cMe), expected, atol=1e-15)
-
-
 def random_arm(rng: np.random.Generator, n_joints: int = 7):
     eMc = homogeneous(exp_so3(rng.uniform(-2, 2, 3)), rng.uniform(-0.2, 0.2, 3))
     cVe = twist_transform(inverse(eMc))

@@ -76,8 +76,8 @@ class VisualServoEnv(gym.Env):
     """Base class of every vsenvs environment (see the module docstring for the step order).
 
     Subclasses set the class attributes below and implement the hooks ``_feature_bounds``, ``_spawn``,
-    ``_measure``, ``_reset_observer``, ``_update_observer``, ``_estimation``, ``_feature_vector`` and, where they
-    differ from the defaults, ``_task``, ``_extra_info`` and ``_success_now``.
+    ``_measure``, ``_reset_observer``, ``_estimation``, ``_feature_vector`` and, where they differ from the
+    defaults, ``_update_observer``, ``_advance``, ``_task``, ``_extra_info`` and ``_success_now``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -199,7 +199,21 @@ class VisualServoEnv(gym.Env):
         raise NotImplementedError
 
     def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
-        raise NotImplementedError
+        """Feed the measured features and the twist applied over the last ``dt`` to the observer."""
+        self.observer.update(meas.s, twist, self.dt)
+
+    def _advance(self, twist: np.ndarray) -> tuple[np.ndarray, Measurement]:
+        """Realise the commanded twist for ``dt``, measure at the new pose and update the observer.
+
+        Returns the twist actually applied and the measurement. Environments whose sensors run faster than the
+        control period (the IMU of VisualInertialCalib) override this.
+        """
+        result = self.robot.apply_camera_twist(twist, self.dt)
+        applied = np.asarray(result.applied, dtype=np.float64)
+        meas = self._measure()
+        if meas.visible:
+            self._update_observer(meas, applied)
+        return applied, meas
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         """(relative estimation error, estimate, true value, sigma_min) at the current state."""
@@ -239,13 +253,9 @@ class VisualServoEnv(gym.Env):
         if self._meas is None:
             raise RuntimeError("call reset() before step()")
         a = self._check_action(action)
-        result = self.robot.apply_camera_twist(self.action_to_twist(a), self.dt)
-        self._last_twist = np.asarray(result.applied, dtype=np.float64)
+        self._last_twist, meas = self._advance(self.action_to_twist(a))
         self._t += self.dt
-        meas = self._measure()
         self._meas = meas
-        if meas.visible:
-            self._update_observer(meas, self._last_twist)
         estimation = self._estimation()
         task = self._task(meas)
         est_err, task_err = estimation[0], task[0]

@@ -148,9 +148,6 @@ class PointDepthEnv(VisualServoEnv):
     def _draw_initial_chi(self, chi: np.ndarray) -> np.ndarray:
         return chi * draw_initial_factor(self.np_random, self.n_points)
 
-    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
-        self.observer.update(meas.s, twist, self.dt)
-
     def _chi_hat(self) -> np.ndarray:
         return observers.point_chi(self.observer)
 

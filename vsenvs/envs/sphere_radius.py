@@ -230,9 +230,6 @@ class SphereRadiusEnv(VisualServoEnv):
                                                        self.np_random, self.observer_gain,
                                                        observers.DEFAULT_SPHERE_ALPHA, self._meas.s)
 
-    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
-        self.observer.update(meas.s, twist, self.dt)
-
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         return observers.radius_estimation(self.observer, self.structure_model, self._radius, self._meas.s,
                                            self._meas.visible, self._last_twist[:3])

@@ -194,11 +194,9 @@ class VisualInertialCalibEnv(VisualServoEnv):
                                                    velocity=z, accel_bias=z))
 
     # ------------------------------------------------------------------ stepping at the IMU rate
-    def step(self, action: np.ndarray):
-        if self._meas is None:
-            raise RuntimeError("call reset() before step()")
-        a = self._check_action(action)
-        u_new = self.action_to_twist(a)
+    def _advance(self, u_new: np.ndarray) -> tuple[np.ndarray, Measurement]:
+        """The control step at the IMU rate: the commanded twist ramps from the previous command, the observer takes
+        every IMU sample and the camera frame at the last one. Returns the mean applied twist and the frame."""
         n = self.imu_substeps
         h = self.dt / n
         bMc = self.imu.bMc
@@ -226,23 +224,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
                 self.observer.update(self._pose_meas if meas.visible else None, reading, h)
         self._u_prev = u_new
         self._imu_mean = readings
-        return self._finish_step(a, applied, meas)
-
-    def _finish_step(self, a: np.ndarray, applied: np.ndarray, meas: Measurement):
-        self._last_twist = applied
-        self._t += self.dt
-        self._meas = meas
-        errors = self._errors()
-        est_err = max(errors)
-        terms = self._reward_terms(est_err, 0.0, a, meas.visible)
-        reward = float(sum(terms.values()))
-        self._hold = self._hold + self.dt if (meas.visible and est_err < self.estimation_tolerance) else 0.0
-        success = self._hold >= self.success_hold_time - 1e-9
-        info = self._info(meas, terms, success=success)
-        return self._observation(meas), reward, bool(success or not meas.visible), False, info
-
-    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:  # pragma: no cover - see step()
-        raise AssertionError("VisualInertialCalibEnv updates its observer inside step()")
+        return applied, meas
 
     # ------------------------------------------------------------------ errors, reward, observation
     def _errors(self) -> tuple[float, float, float]:
