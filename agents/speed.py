@@ -95,7 +95,8 @@ def _primitive_runner(name: str) -> Callable[[], float]:
     fn = {"pybullet stepSimulation (Panda)": lambda: bench.time_step_simulation(200),
           "pybullet calculateJacobian (Panda)": lambda: bench.time_pybullet_jacobian(200),
           "render 84x84, 4 markers alone": lambda: bench.time_render_targets(camera, 100)}[name]
-    return lambda: 1.0 / float(np.median(fn()))
+    # calls per second over the batch (total time / calls), the statistic of the env rows (steps per second)
+    return lambda: 1.0 / float(np.mean(fn()))
 
 
 def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None) -> dict[str, Any]:

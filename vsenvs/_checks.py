@@ -5,6 +5,7 @@ Each check raises ``ValueError`` whose message names the argument, what was expe
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -28,12 +29,12 @@ def as_array(name: str, value: object, shape: Sequence[int | None] | None = None
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
-    if shape is not None:
+    if shape is not None and arr.shape != shape:
         ok = arr.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, arr.shape))
         if not ok:
             expected = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "")
             raise ValueError(f"{name} must have shape {expected}), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr.tolist() if arr.size <= 16 else 'an array with NaN/inf'}")
     return arr
 
@@ -52,7 +53,7 @@ def check_positive(name: str, value: object) -> float:
         v = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
-    if not np.isfinite(v) or v <= 0.0:
+    if not math.isfinite(v) or v <= 0.0:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
     return v
 

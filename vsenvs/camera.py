@@ -20,7 +20,7 @@ import numpy as np
 from vsenvs._checks import as_array, check_positive
 from vsenvs.geometry import check_pose
 
-__all__ = ["PinholeCamera", "Projection", "DEFAULT_WIDTH", "DEFAULT_HEIGHT", "DEFAULT_FOV_Y_DEG"]
+__all__ = ["PinholeCamera", "Projection", "gl_view_matrix", "DEFAULT_WIDTH", "DEFAULT_HEIGHT", "DEFAULT_FOV_Y_DEG"]
 
 DEFAULT_WIDTH = 640
 DEFAULT_HEIGHT = 480
@@ -44,6 +44,16 @@ class Projection(NamedTuple):
     pixels: np.ndarray
     depth: np.ndarray
     in_image: np.ndarray
+
+
+def gl_view_matrix(wMc: np.ndarray) -> list[float]:
+    """The 16 floats of :meth:`PinholeCamera.pybullet_view_matrix` for a pose wMc (4, 4) known to be rigid (not
+    checked: the renderer checks it once)."""
+    R, t = wMc[:3, :3], wMc[:3, 3]
+    cMw = np.eye(4)
+    cMw[:3, :3] = R.T
+    cMw[:3, 3] = -R.T @ t
+    return (_GL_M_C @ cMw).T.reshape(-1).tolist()
 
 
 @dataclass(frozen=True)
@@ -79,6 +89,20 @@ class PinholeCamera:
         object.__setattr__(self, "height", int(self.height))
         for name in ("fx", "fy", "cx", "cy"):
             object.__setattr__(self, name, float(getattr(self, name)))
+        focal, centre = np.array([self.fx, self.fy]), np.array([self.cx, self.cy])
+        focal.flags.writeable = centre.flags.writeable = False
+        object.__setattr__(self, "_focal", focal)
+        object.__setattr__(self, "_centre", centre)
+
+    @property
+    def focal(self) -> np.ndarray:
+        """(2,) read-only ``(fx, fy)`` in pixels."""
+        return self._focal  # type: ignore[attr-defined]
+
+    @property
+    def principal_point(self) -> np.ndarray:
+        """(2,) read-only ``(cx, cy)`` in pixels."""
+        return self._centre  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -210,12 +234,7 @@ class PinholeCamera:
     def pybullet_view_matrix(wMc: np.ndarray) -> list[float]:
         """The 16 floats (column-major) of the OpenGL view matrix of a camera at pose ``wMc`` (camera frame of
         DESIGN.md: z forward, y down), for ``getCameraImage``."""
-        wMc = check_pose("wMc", wMc)
-        R, t = wMc[:3, :3], wMc[:3, 3]
-        cMw = np.eye(4)
-        cMw[:3, :3] = R.T
-        cMw[:3, 3] = -R.T @ t
-        return (_GL_M_C @ cMw).T.reshape(-1).tolist()
+        return gl_view_matrix(check_pose("wMc", wMc))
 
     @staticmethod
     def depth_from_buffer(depth_buffer: np.ndarray, near: float = 0.01, far: float = 10.0) -> np.ndarray:

@@ -16,6 +16,7 @@ non-finite entry, or a matrix that is not a rotation.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_nonnegative
 
@@ -68,10 +69,23 @@ def vex(S: np.ndarray) -> np.ndarray:
     return 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
 
 
+@njit(cache=True)
+def _rotation_defect(R: np.ndarray) -> float:
+    """``max |R^T R - I|``, or infinity when ``det R < 0`` (a reflection)."""
+    worst = 0.0
+    for i in range(3):
+        for j in range(3):
+            d = R[0, i] * R[0, j] + R[1, i] * R[1, j] + R[2, i] * R[2, j] - (1.0 if i == j else 0.0)
+            worst = max(worst, abs(d))
+    det = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1]) - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+           + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
+    return np.inf if det < 0.0 else worst
+
+
 def check_rotation(name: str, R: object) -> np.ndarray:
     """Return ``R`` as a (3, 3) array after checking it is a proper rotation (R^T R = I, det R = +1)."""
     R = as_array(name, R, (3, 3))
-    if np.max(np.abs(R.T @ R - np.eye(3))) > _ROT_TOL or np.linalg.det(R) < 0.0:
+    if _rotation_defect(R) > _ROT_TOL:
         raise ValueError(f"{name} must be a rotation matrix (orthonormal with det +1), got {R.tolist()}")
     return R
 
@@ -79,8 +93,9 @@ def check_rotation(name: str, R: object) -> np.ndarray:
 def check_pose(name: str, M: object) -> np.ndarray:
     """Return ``M`` as a (4, 4) array after checking it is a homogeneous rigid transform."""
     M = as_array(name, M, (4, 4))
-    check_rotation(f"{name}[:3, :3]", M[:3, :3])
-    if np.max(np.abs(M[3] - np.array([0.0, 0.0, 0.0, 1.0]))) > _ROT_TOL:
+    if _rotation_defect(M[:3, :3]) > _ROT_TOL:
+        check_rotation(f"{name}[:3, :3]", M[:3, :3])  # raises with the rotation's name
+    if max(abs(M[3, 0]), abs(M[3, 1]), abs(M[3, 2]), abs(M[3, 3] - 1.0)) > _ROT_TOL:
         raise ValueError(f"{name} must have last row (0, 0, 0, 1), got {M[3].tolist()}")
     return M
 

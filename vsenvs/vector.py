@@ -23,7 +23,6 @@ with its ``_key`` mask, as ``SyncVectorEnv`` merges them; with "same_step", ``fi
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -97,11 +96,6 @@ def _exp_se3_batch(xi: np.ndarray) -> np.ndarray:
     M[:, :3, 3] = (V @ xi[:, :3, None])[:, :, 0]
     M[:, 3, 3] = 1.0
     return M
-
-
-def _fast_root(D: np.ndarray, lam: np.ndarray) -> np.ndarray:
-    disc = D * D - 4.0 * lam * lam
-    return np.where(disc >= 0.0, 0.5 * (D + np.sqrt(np.maximum(disc, 0.0))), lam)
 
 
 _CLASSES = {"vsenvs/PointDepth-v0": PointDepthEnv, "vsenvs/IBVSReach-v0": IBVSReachEnv,
@@ -226,49 +220,11 @@ class BatchedPointDepthEnv(VectorEnv):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             return
-        N, dt = self.n_points, self.dt
-        s0, s1, u = self._s_prev[idx], s1[idx], u[idx]
-        chi, s_hat = self._chi[idx], self._s_hat[idx]
-        sa_ = math.sqrt(alpha)
-
-        def fast_rate(s: np.ndarray) -> np.ndarray:
-            r = s * u[:, None, 2:3] - u[:, None, :2]
-            lam = sa_ * np.sqrt(np.max(np.sum(r * r, axis=2), axis=1))
-            linear = np.maximum(_fast_root(np.maximum(2.0 * damping * lam, d1_min), lam), d2)
-            v = np.sqrt(np.einsum("bi,bi->b", u[:, :3], u[:, :3]))
-            w = np.sqrt(np.einsum("bi,bi->b", u[:, 3:], u[:, 3:]))
-            return linear + 2.0 * v * np.max(np.abs(chi), axis=1) + 2.0 * w
-
-        fast = np.maximum(fast_rate(s0), fast_rate(s1))
-        n = np.maximum(np.maximum(np.ceil(dt * fast / _RATE_STEP), math.ceil(dt / max_step)), 1)
-        n = np.minimum(n, max_sub).astype(np.int64)
-        h = dt / n
-        ds = s1 - s0
-        u_pts = np.repeat(u, N, axis=0)  # one twist per point
-        rhs = self._model._observer_rhs
-        gains = (alpha, damping, d2, d1_min)
-        nf = n.astype(np.float64)
-        hb = h[:, None]
-        for i in range(int(n.max())):
-            live = i < n
-            t0 = (i / nf)[:, None, None]
-            sa = (s0 + t0 * ds).reshape(-1, 2)
-            sm = (s0 + (t0 + (0.5 / nf)[:, None, None]) * ds).reshape(-1, 2)
-            sb = (s0 + (t0 + (1.0 / nf)[:, None, None]) * ds).reshape(-1, 2)
-            sh, ch = s_hat.reshape(-1), chi.reshape(-1)
-            hs, hc = np.repeat(h, 2 * N), np.repeat(h, N)
-            k1s, k1c = rhs(sa, u_pts, sh, ch, gains, None)
-            k2s, k2c = rhs(sm, u_pts, sh + 0.5 * hs * k1s, ch + 0.5 * hc * k1c, gains, None)
-            k3s, k3c = rhs(sm, u_pts, sh + 0.5 * hs * k2s, ch + 0.5 * hc * k2c, gains, None)
-            k4s, k4c = rhs(sb, u_pts, sh + hs * k3s, ch + hc * k3c, gains, None)
-            new_s = s_hat + (hb / 6.0) * (k1s + 2.0 * k2s + 2.0 * k3s + k4s).reshape(-1, 2 * N)
-            new_c = chi + (hb / 6.0) * (k1c + 2.0 * k2c + 2.0 * k3c + k4c).reshape(-1, N)
-            s_hat = np.where(live[:, None], new_s, s_hat)
-            chi = np.where(live[:, None], new_c, chi)
-        if not (np.all(np.isfinite(s_hat)) and np.all(np.isfinite(chi))):
-            raise FloatingPointError("observer state became non-finite; reduce alpha or the velocity")
+        s_hat, chi, _, _ = self._model._batched_update(
+            self._s_prev[idx], np.ascontiguousarray(s1[idx]), np.ascontiguousarray(u[idx]), self._s_hat[idx],
+            self._chi[idx], self.dt, (alpha, damping, d2, d1_min), max_step, max_sub, _RATE_STEP)
         self._s_hat[idx], self._chi[idx] = s_hat, chi
-        self._s_prev[idx] = s1
+        self._s_prev[idx] = s1[idx]
 
     def _points_camera(self) -> np.ndarray:
         R, t = self._wMc[:, :3, :3], self._wMc[:, :3, 3]

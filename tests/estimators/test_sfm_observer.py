@@ -328,3 +328,41 @@ def test_bad_step_arguments_raise_value_error_naming_them() -> None:
     with pytest.raises(ValueError, match="dt"):
         observer.update(s, TWIST, float("nan"))
     np.testing.assert_array_equal(observer.estimate, chi)  # rejected updates leave the state alone
+
+
+@pytest.mark.parametrize("alpha", [200.0, 3e4])
+def test_compiled_point_update_equals_the_generic_rk4(alpha: float) -> None:
+    """The compiled block-diagonal update of the points model against the observer's generic path: sub-steps from
+    ``_fast_rate``, RK4 on the generic right-hand side (full H from the SVD of Omega)."""
+    from vsenvs.estimators.active_sfm import _RATE_STEP
+    from vsenvs.estimators.sfm_models import SfMModel
+
+    rng = np.random.default_rng(5)
+    model = PerspectivePointsModel(4)
+    obs = ActiveSfMObserver(model, alpha=alpha)
+    gains = (obs.alpha, obs.damping, obs.d2, obs.d1_min)
+    dt = 0.04
+    for _ in range(10):
+        s0 = rng.uniform(-0.4, 0.4, (4, 2))
+        u = np.concatenate([rng.normal(0.0, 0.15, 3), rng.normal(0.0, 0.4, 3)])
+        s1 = s0 + dt * rng.normal(0.0, 0.3, (4, 2))
+        chi = rng.uniform(0.5, 4.0, 4)
+        obs.reset(chi, s0)
+        obs._s_hat = obs._s_hat + rng.normal(0.0, 1e-3, 8)
+        s_hat = obs._s_hat.copy()
+        got = obs.update(s1, u, dt)
+        fast = max(obs._fast_rate(s0, u, chi), obs._fast_rate(s1, u, chi))
+        n = min(max(int(np.ceil(dt * fast / _RATE_STEP)), int(np.ceil(dt / obs.max_step)), 1), obs.max_substeps)
+        assert obs.substeps == n
+        h, c = dt / n, chi.copy()
+        for i in range(n):
+            sa, sm, sb = (s0 + t * (s1 - s0) for t in (i / n, (i + 0.5) / n, (i + 1) / n))
+            k1 = SfMModel._observer_rhs(model, sa, u, s_hat, c, gains, None)
+            k2 = SfMModel._observer_rhs(model, sm, u, s_hat + 0.5 * h * k1[0], c + 0.5 * h * k1[1], gains, None)
+            k3 = SfMModel._observer_rhs(model, sm, u, s_hat + 0.5 * h * k2[0], c + 0.5 * h * k2[1], gains, None)
+            k4 = SfMModel._observer_rhs(model, sb, u, s_hat + h * k3[0], c + h * k3[1], gains, None)
+            s_hat = s_hat + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            c = c + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        np.testing.assert_allclose(got, c, rtol=1e-10)
+        np.testing.assert_allclose(obs.s_hat, s_hat, atol=1e-12)
+        assert obs.sigma_min == pytest.approx(model.sigma_min(s1, u[:3]), rel=1e-12)

@@ -26,7 +26,7 @@ from vsenvs.sim import (
     TwistResult,
     make_robot,
 )
-from vsenvs.sim.robots import _exp, _inv, _log
+from vsenvs.sim.resolved_rate import dls, factorize, masked_svd, rigid_between, se3_exp, se3_log, solve
 
 DT = 0.05
 TWISTS = {
@@ -379,18 +379,59 @@ def test_free_camera_is_exact() -> None:
         cam.reset(q=np.zeros(7))
 
 
-# ---------------------------------------------------------------------------------------------- fast SE(3)
-def test_fast_se3_helpers_match_geometry() -> None:
+# ---------------------------------------------------------------------------------------------- compiled kernels
+def test_compiled_se3_maps_match_geometry() -> None:
     rng = np.random.default_rng(4)
-    for angle in (0.0, 1e-9, 1e-5, 3e-3, 0.0101, 0.5, 2.0, 3.0, 3.1):
+    for angle in (0.0, 1e-9, 1e-5, 3e-3, 0.0101, 0.5, 2.0, 3.0, 3.1, 3.14159):
         for _ in range(10):
             u = rng.normal(size=6)
             n = np.linalg.norm(u[3:])
             u[3:] = u[3:] / n * angle
-            M = _exp(u)
+            M = se3_exp(u)
             np.testing.assert_allclose(M, exp_se3(u), atol=1e-9)
-            np.testing.assert_allclose(_log(M), u, atol=1e-9)
-            np.testing.assert_allclose(_inv(M) @ M, np.eye(4), atol=1e-14)
+            np.testing.assert_allclose(se3_log(M), u, atol=1e-8 if angle > 3.14 else 1e-9)
+            np.testing.assert_allclose(se3_log(M), log_se3(M), atol=1e-9)
+            B = exp_se3(rng.normal(size=6))
+            np.testing.assert_allclose(rigid_between(M, B), inverse(M) @ B, atol=1e-14)
+    # exactly pi: the axis comes from the symmetric part, the translation from the half-angle form
+    M = exp_se3(np.array([0.1, -0.2, 0.3, 0.0, np.pi, 0.0]))
+    np.testing.assert_allclose(se3_exp(se3_log(M)), M, atol=1e-12)
+
+
+@pytest.mark.parametrize("mask", [(1, 1, 1, 1, 1, 1, 1), (1, 1, 0, 1, 1, 1, 1), (1, 0, 1, 1, 0, 1, 1),
+                                  (0, 0, 1, 1, 0, 1, 0)])
+def test_masked_svd_matches_lapack(mask) -> None:
+    rng = np.random.default_rng(sum(mask))
+    active = np.array(mask, dtype=bool)
+    for _ in range(20):
+        J = rng.normal(size=(6, 7))
+        U, s, W = masked_svd(J, active)
+        np.testing.assert_allclose(U @ W.T, np.where(active, J, 0.0), atol=1e-12)
+        np.testing.assert_allclose(U.T @ U, np.eye(6), atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(W, axis=0), s, atol=1e-12)
+        np.testing.assert_allclose(np.sort(s)[::-1][: active.sum()], np.linalg.svd(J[:, active], compute_uv=False),
+                                   rtol=1e-10)
+        assert np.all(np.sort(s)[: 6 - min(6, active.sum())] < 1e-13)  # the rank defect shows as zeros
+
+
+@pytest.mark.parametrize("mask", [(1, 1, 1, 1, 1, 1, 1), (1, 1, 0, 1, 1, 1, 1), (1, 0, 1, 1, 0, 1, 1)])
+@pytest.mark.parametrize("lam2", [0.0, 1e-4, 0.0025])
+def test_cholesky_least_squares_equals_the_svd_form(mask, lam2) -> None:
+    """J_a^T (J_a J_a^T + lam2 I)^-1 r against sum_i s_i / (s_i^2 + lam2) v_i u_i^T r, and against numpy."""
+    rng = np.random.default_rng(7)
+    active = np.array(mask, dtype=bool)
+    for _ in range(20):
+        J, r = rng.normal(size=(6, 7)), rng.normal(size=6)
+        cholesky, L, U, s, W = factorize(J, active, lam2)
+        assert cholesky == (lam2 > 0.0 or active.sum() >= 6)  # rank-deficient and undamped: the SVD form
+        dq = solve(J, active, lam2, cholesky, L, U, s, W, r)
+        Us, ss, Ws = masked_svd(J, active)
+        np.testing.assert_allclose(dq, dls(Us, ss, Ws, r, lam2), atol=1e-10)
+        Ja = J[:, active]
+        ref = np.zeros(7)
+        ref[active] = (np.linalg.pinv(Ja) @ r if lam2 == 0.0
+                       else Ja.T @ np.linalg.solve(Ja @ Ja.T + lam2 * np.eye(6), r))
+        np.testing.assert_allclose(dq, ref, atol=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------- bad input

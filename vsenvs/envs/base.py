@@ -15,6 +15,7 @@ Step order (every environment):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -157,12 +158,17 @@ class VisualServoEnv(gym.Env):
     # ------------------------------------------------------------------ action mapping
     def action_to_twist(self, action: np.ndarray) -> np.ndarray:
         """Camera twist (6,) (m/s, rad/s; camera frame) of an action in [-1, 1]^6 (checked: shape, finiteness)."""
-        a = np.clip(as_array("action", action, (6,)), -1.0, 1.0)
-        v = a[:3] * self.max_linear_velocity
-        speed = float(np.linalg.norm(v))
-        if speed > self.max_linear_velocity:
-            v = v * (self.max_linear_velocity / speed)
-        return np.concatenate([v, a[3:] * self.max_angular_velocity])
+        return self._twist_of(np.clip(as_array("action", action, (6,)), -1.0, 1.0))
+
+    def _twist_of(self, a: np.ndarray) -> np.ndarray:
+        """:meth:`action_to_twist` of an action already checked and clipped to [-1, 1]^6."""
+        vmax = self.max_linear_velocity
+        u = a * np.array([vmax, vmax, vmax, self.max_angular_velocity, self.max_angular_velocity,
+                          self.max_angular_velocity])
+        speed = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+        if speed > vmax:
+            u[:3] *= vmax / speed
+        return u
 
     def twist_to_action(self, twist: np.ndarray) -> np.ndarray:
         """Action (6,) float32 whose mapped twist is ``twist`` after uniform saturation to the env's bounds.
@@ -247,13 +253,14 @@ class VisualServoEnv(gym.Env):
         self._spawn(options)
         self._meas = self._measure()
         self._reset_observer()
-        return self._observation(self._meas), self._info(self._meas, terms=None)
+        info = self._info(self._meas, terms=None, estimation=self._estimation(), task=self._task(self._meas))
+        return self._observation(self._meas), info
 
     def step(self, action: np.ndarray):
         if self._meas is None:
             raise RuntimeError("call reset() before step()")
         a = self._check_action(action)
-        self._last_twist, meas = self._advance(self.action_to_twist(a))
+        self._last_twist, meas = self._advance(self._twist_of(a))
         self._t += self.dt
         self._meas = meas
         estimation = self._estimation()
@@ -278,9 +285,9 @@ class VisualServoEnv(gym.Env):
             raise ValueError(f"action must be a numeric array of shape (6,), got {type(action).__name__}") from exc
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,) (a camera twist (v, w) in [-1, 1]), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {a.tolist()}")
-        return np.clip(a, -1.0, 1.0)
+        return np.minimum(np.maximum(a, -1.0), 1.0)
 
     def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
         w = self.reward_weights
@@ -296,7 +303,8 @@ class VisualServoEnv(gym.Env):
         if self.obs_mode == "rgb":
             return self._render_obs()
         space = self._feature_space
-        features = np.clip(self._feature_vector(meas).astype(np.float32), space.low, space.high)
+        features = self._feature_vector(meas).astype(np.float32)
+        np.minimum(np.maximum(features, space.low, out=features), space.high, out=features)
         if self.obs_mode == "features":
             return features
         return {"features": features, "rgb": self._render_obs()}
@@ -319,7 +327,7 @@ class VisualServoEnv(gym.Env):
             "features": meas.s.copy(),
             "desired_features": np.array(desired, dtype=np.float64),
             "sigma_min": float(sigma_min),
-            "camera_pose": self.robot.camera_pose().copy(),
+            "camera_pose": self.robot.camera_pose(),
             "camera_velocity": self._last_twist.copy(),
             "visible": bool(meas.visible),
             "centroid": meas.centroid.copy(),

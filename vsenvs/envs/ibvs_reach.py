@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array
 from vsenvs.camera import PinholeCamera
 from vsenvs.envs.base import Measurement
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
 from vsenvs.geometry import check_pose, exp_so3, inverse
+from vsenvs.sim.resolved_rate import rigid_between
 
 __all__ = ["IBVSReachEnv", "ActiveIBVSEnv", "SQUARE_POINTS", "DEFAULT_CDMO", "draw_cMo", "draw_common_initial_chi"]
 
@@ -49,6 +52,20 @@ def draw_common_initial_chi(rng: np.random.Generator, chi: np.ndarray) -> np.nda
     distance."""
     factor = draw_initial_factor(rng, 1)[0]
     return np.full_like(chi, factor / np.mean(1.0 / chi))
+
+
+@njit(cache=True)
+def _image_error(cP: np.ndarray, desired: np.ndarray) -> float:
+    """``||s - s*||`` of the true projection of the camera-frame points cP (N, 3) against s* (2N,); 2.0 (the cap
+    of the task term) when a point is at or behind the camera."""
+    total = 0.0
+    for k in range(cP.shape[0]):
+        Z = cP[k, 2]
+        if not Z > 0.0:
+            return 2.0
+        ex, ey = cP[k, 0] / Z - desired[2 * k], cP[k, 1] / Z - desired[2 * k + 1]
+        total += ex * ex + ey * ey
+    return math.sqrt(total)
 
 
 class IBVSReachEnv(PointDepthEnv):
@@ -140,7 +157,7 @@ class IBVSReachEnv(PointDepthEnv):
         cMo = check_pose("options['cMo']", options["cMo"]) if "cMo" in options else self._draw_cMo(self.cdMo)
         wMc = self.robot.camera_pose()
         self._wMo = wMc @ cMo
-        self._wP = (self._wMo[:3, :3] @ self.model_points.T).T + self._wMo[:3, 3]
+        self._wP = np.ascontiguousarray((self._wMo[:3, :3] @ self.model_points.T).T + self._wMo[:3, 3])
         cdP = (self.cdMo[:3, :3] @ self.model_points.T).T + self.cdMo[:3, 3]
         proj = self.camera.project(cdP)
         self.desired_features = proj.normalized.reshape(-1)
@@ -153,14 +170,12 @@ class IBVSReachEnv(PointDepthEnv):
 
     def cMo(self) -> np.ndarray:
         """(4, 4) true current pose of the target in the camera frame."""
-        return inverse(self.robot.camera_pose()) @ self._wMo
+        return rigid_between(self.robot.camera_pose(), self._wMo)
 
     def _task(self, meas: Measurement) -> tuple[float, np.ndarray]:
         # The task error is measured on the true (noise-free) projection, so that the metric is the same for
         # every measurement mode; the agent sees the measured features.
-        s_true = self.camera.project(self.points_camera()).normalized.reshape(-1)
-        err = float(np.linalg.norm(s_true - self.desired_features)) if np.all(np.isfinite(s_true)) else 2.0
-        return err, self.desired_features
+        return _image_error(self._cP, self.desired_features), self.desired_features
 
     def _success_now(self, estimation_error: float, task_error: float) -> bool:
         ok = task_error < self.task_tolerance
@@ -169,10 +184,9 @@ class IBVSReachEnv(PointDepthEnv):
         return ok
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        s = np.nan_to_num(meas.s, nan=0.0)
-        z_hat = np.clip(self._depth_estimates(), 0.0, 5.0)
-        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
-        return np.concatenate([s, s - self.desired_features, z_hat, self._last_twist / scale])
+        s = self._observed_points(meas)
+        z_hat = np.minimum(self._z_hat, 5.0)
+        return np.concatenate([s, s - self.desired_features, z_hat, self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         info = super()._extra_info(meas)

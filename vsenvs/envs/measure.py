@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numba import njit
 
 from vsenvs.camera import PinholeCamera
 
-__all__ = ["project_points", "detect_markers", "marker_mask"]
+__all__ = ["project_points", "project_world_points", "detect_markers", "marker_mask"]
 
 
 def project_points(camera: PinholeCamera, cP: np.ndarray, noise_px: float, rng: np.random.Generator,
@@ -29,13 +30,54 @@ def project_points(camera: PinholeCamera, cP: np.ndarray, noise_px: float, rng: 
         ``(xy (N, 2) normalized, uv (N, 2) pixels, visible)``; visible is True when every point is in front of the
         camera and inside the image by ``margin``.
     """
-    proj = camera.project(cP)
-    uv = proj.pixels
-    if noise_px > 0.0:
-        uv = uv + rng.normal(0.0, noise_px, size=uv.shape)
-    visible = bool(np.all(proj.depth > 0.0) and np.all(camera.in_image(uv, margin=margin)))
-    xy = np.stack([(uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy], axis=1)
+    _, xy, uv, visible = project_world_points(camera, np.ascontiguousarray(cP, dtype=np.float64), _IDENTITY,
+                                              noise_px, rng, margin)
     return xy, uv, visible
+
+
+def project_world_points(camera: PinholeCamera, wP: np.ndarray, wMc: np.ndarray, noise_px: float,
+                         rng: np.random.Generator, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """:func:`project_points` of world points wP (N, 3) seen from the camera pose wMc (4, 4).
+
+    Returns ``(cP (N, 3), xy (N, 2), uv (N, 2), visible)``; cP are the true camera-frame points (m), xy and uv
+    include the noise, NaN for a point at or behind the camera.
+    """
+    noise = rng.normal(0.0, noise_px, size=(wP.shape[0], 2)) if noise_px > 0.0 else _NO_NOISE
+    return _project(wP, wMc, camera.focal, camera.principal_point, noise, -0.5 + margin,
+                    camera.width - 0.5 - margin, camera.height - 0.5 - margin)
+
+
+_IDENTITY = np.eye(4)
+_NO_NOISE = np.zeros((0, 2))
+
+
+@njit(cache=True)
+def _project(wP: np.ndarray, wMc: np.ndarray, focal: np.ndarray, centre: np.ndarray, noise: np.ndarray,
+             low: float, high_u: float, high_v: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    n = wP.shape[0]
+    cP, xy, uv = np.empty((n, 3)), np.empty((n, 2)), np.empty((n, 2))
+    noisy = noise.shape[0] == n
+    visible = True
+    for k in range(n):
+        d0, d1, d2 = wP[k, 0] - wMc[0, 3], wP[k, 1] - wMc[1, 3], wP[k, 2] - wMc[2, 3]
+        for i in range(3):
+            cP[k, i] = d0 * wMc[0, i] + d1 * wMc[1, i] + d2 * wMc[2, i]
+        Z = cP[k, 2]
+        if Z > 0.0:
+            x, y = cP[k, 0] / Z, cP[k, 1] / Z
+        else:
+            x = y = np.nan
+            visible = False
+        u = centre[0] + focal[0] * x
+        v = centre[1] + focal[1] * y
+        if noisy:
+            u += noise[k, 0]
+            v += noise[k, 1]
+        if not (low <= u <= high_u and low <= v <= high_v):
+            visible = False
+        uv[k, 0], uv[k, 1] = u, v
+        xy[k, 0], xy[k, 1] = (u - centre[0]) / focal[0], (v - centre[1]) / focal[1]
+    return cP, xy, uv, visible
 
 
 def marker_mask(rgb: np.ndarray, color: tuple[float, float, float]) -> np.ndarray:

@@ -5,11 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_choice
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
-from vsenvs.envs.measure import detect_markers, project_points
+from vsenvs.envs.measure import detect_markers, project_world_points
 
 __all__ = ["PointDepthEnv", "draw_initial_factor"]
 
@@ -21,6 +22,21 @@ def draw_initial_factor(rng: np.random.Generator, size: int) -> np.ndarray:
     mag = np.exp(rng.uniform(np.log(1.25), np.log(2.0), size=size))
     sign = rng.choice(np.array([-1.0, 1.0]), size=size)
     return mag**sign
+
+
+@njit(cache=True)
+def _depth_errors(chi_hat: np.ndarray, cP: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """``(mean_k |chi_hat_k - chi_k| / chi_k, chi (N,), Z_hat (N,), mean_k clip(Z_hat_k, 0.05, 10))`` with
+    chi = 1/Z of the camera-frame points cP (N, 3) and Z_hat = 1/chi_hat (inf where chi_hat <= 1e-6 1/m)."""
+    n = chi_hat.shape[0]
+    chi, z_hat = np.empty(n), np.empty(n)
+    total = centroid = 0.0
+    for k in range(n):
+        chi[k] = 1.0 / cP[k, 2]
+        total += abs((chi_hat[k] - chi[k]) / chi[k])
+        z_hat[k] = 1.0 / chi_hat[k] if chi_hat[k] > 1e-6 else np.inf
+        centroid += min(max(z_hat[k], 0.05), 10.0)
+    return total / n, chi, z_hat, centroid / n
 
 
 class PointDepthEnv(VisualServoEnv):
@@ -111,7 +127,7 @@ class PointDepthEnv(VisualServoEnv):
             Z = self.np_random.uniform(0.5, 1.0, size=n)
             cP = np.column_stack([xy * Z[:, None], Z])
         wMc = self.robot.camera_pose()
-        self._wP = (wMc[:3, :3] @ cP.T).T + wMc[:3, 3]
+        self._wP = np.ascontiguousarray((wMc[:3, :3] @ cP.T).T + wMc[:3, 3])
         self.sim.add_points("points", self._wP, radius=0.008, rgba=MARKER_RGBA)
         self._options = options
 
@@ -121,14 +137,15 @@ class PointDepthEnv(VisualServoEnv):
         return (self._wP - wMc[:3, 3]) @ wMc[:3, :3]
 
     def _measure(self) -> Measurement:
-        cP = self.points_camera()
-        xy, uv, visible = project_points(self.camera, cP, self.pixel_noise, self.np_random, self.border_margin)
+        # the true camera-frame points are kept for the estimation and the info of this step
+        self._cP, xy, uv, visible = project_world_points(self.camera, self._wP, self.robot.camera_pose(),
+                                                         self.pixel_noise, self.np_random, self.border_margin)
         if self.measurement == "image" and visible:
             rgb = self.sim.render(self.camera, self.robot.camera_pose())
             uv, ok = detect_markers(rgb, MARKER_RGBA, uv)
             visible = ok and bool(np.all(self.camera.in_image(uv, margin=self.border_margin)))
             xy = self.camera.pixel_to_normalized(uv)
-        centroid = xy.mean(axis=0) if visible else np.full(2, np.nan)
+        centroid = np.add.reduce(xy, axis=0) / len(xy) if visible else np.full(2, np.nan)
         return Measurement(s=xy.reshape(-1), visible=visible, centroid=centroid, pixels=uv)
 
     # -------------------------------------------------------------- observer
@@ -152,11 +169,12 @@ class PointDepthEnv(VisualServoEnv):
         return observers.point_chi(self.observer)
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
-        chi = 1.0 / self.points_camera()[:, 2]
         chi_hat = self._chi_hat()
-        err = float(np.mean(np.abs(chi_hat - chi) / chi))
-        sigma = self.structure_model.sigma_min(self._meas.s, self._last_twist[:3]) if self._meas.visible else 0.0
-        return err, chi_hat, chi, float(sigma)
+        # the depth estimates of this step are kept for the observation and the info
+        err, chi, self._z_hat, self._centroid_depth = _depth_errors(chi_hat, self._cP)
+        meas = self._meas
+        sigma = self.structure_model._sigma_min(meas.s.reshape(-1, 2), self._last_twist[:3]) if meas.visible else 0.0
+        return err, chi_hat, chi, sigma
 
     def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
         """(sigma_min, d sigma_min / d v (3,)) of the observer model at the current measured points, for a linear
@@ -165,21 +183,23 @@ class PointDepthEnv(VisualServoEnv):
         return (float(self.structure_model.sigma_min(self._meas.s, v)),
                 np.asarray(self.structure_model.sigma_min_grad(self._meas.s, v), dtype=np.float64))
 
-    def _depth_estimates(self) -> np.ndarray:
-        chi_hat = self._chi_hat()
-        with np.errstate(divide="ignore"):
-            return np.where(chi_hat > 1e-6, 1.0 / np.maximum(chi_hat, 1e-6), np.inf)
+    def _observed_points(self, meas: Measurement) -> np.ndarray:
+        """The measured points for the observation: NaN (a point behind the camera) reads 0."""
+        return meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)
+
+    def _scaled_twist(self) -> np.ndarray:
+        """The last applied twist divided by the action scale (6,)."""
+        vmax, wmax = self.max_linear_velocity, self.max_angular_velocity
+        return self._last_twist / np.array([vmax, vmax, vmax, wmax, wmax, wmax])
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        s = np.nan_to_num(meas.s, nan=0.0)
-        z_hat = np.clip(self._depth_estimates(), 0.0, 5.0)
-        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
-        return np.concatenate([s, z_hat, self._last_twist / scale])
+        z_hat = np.minimum(self._z_hat, 5.0)
+        return np.concatenate([self._observed_points(meas), z_hat, self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
-        z_hat = self._depth_estimates()
+        z_hat = self._z_hat.copy()
         return {
-            "depths": self.points_camera()[:, 2].copy(),
+            "depths": self._cP[:, 2].copy(),
             "depth_estimates": z_hat,
-            "centroid_depth": float(np.mean(np.clip(z_hat, 0.05, 10.0))),
+            "centroid_depth": self._centroid_depth,
         }

@@ -202,6 +202,17 @@ class ActiveSfMObserver:
             self.substeps = 0
             return chi.copy()
         s0 = self._s_prev
+        if self._H_fixed is None and self.model.has_batched_update:
+            n_pts = s0.shape[0]
+            s_hat, chi, steps, sig = self.model._batched_update(
+                np.ascontiguousarray(s0).reshape(1, n_pts, 2), np.ascontiguousarray(s1).reshape(1, n_pts, 2),
+                u.reshape(1, 6), self._s_hat.reshape(1, -1), chi.reshape(1, -1), dt,
+                (self.alpha, self.damping, self.d2, self.d1_min), self.max_step, self.max_substeps, _RATE_STEP)
+            self._s_hat, self._chi = s_hat[0], chi[0]
+            self._s_prev = s1.copy()
+            self._sigma_min = float(sig[0])
+            self.substeps = int(steps[0])
+            return self._chi.copy()
         fast = max(self._fast_rate(s0, u, chi), self._fast_rate(s1, u, chi))
         n = max(math.ceil(dt * fast / _RATE_STEP), math.ceil(dt / self.max_step), 1)
         n = min(n, self.max_substeps)

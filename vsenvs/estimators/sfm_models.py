@@ -44,6 +44,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.estimators._moments import MOMENT_KINDS, centred_moments, moment_feature_dynamics
+from vsenvs.estimators.point_kernels import points_rhs, points_sigma_min, points_update
 
 __all__ = [
     "SfMModel",
@@ -118,6 +119,8 @@ class SfMModel(ABC):
     """
 
     name: str = "model"
+    #: whether the model has a compiled ``_batched_update`` for the assigned gain (the points models).
+    has_batched_update: bool = False
 
     def __init__(self, m: int, p: int, measurement_shape: tuple[int, ...]) -> None:
         self.m = int(m)
@@ -319,6 +322,7 @@ class PerspectivePointsModel(SfMModel):
     """
 
     name = "points"
+    has_batched_update = True
 
     def __init__(self, n_points: int = 1) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
@@ -401,8 +405,7 @@ class PerspectivePointsModel(SfMModel):
         return u[2] * chi * chi + (s[:, 1] * u[3] - s[:, 0] * u[4]) * chi
 
     def _sigma_min(self, s: np.ndarray, v: np.ndarray) -> float:
-        rows = self._rows(s, v)
-        return float(np.min(np.sum(rows * rows, axis=1)))
+        return points_sigma_min(np.ascontiguousarray(s, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64))
 
     def _sigma_max(self, s: np.ndarray, v: np.ndarray) -> float:
         rows = self._rows(s, v)
@@ -419,25 +422,25 @@ class PerspectivePointsModel(SfMModel):
     ) -> tuple[np.ndarray, np.ndarray]:
         if H_fixed is not None:
             return super()._observer_rhs(s, u, s_hat, chi, gains, H_fixed)
-        # Block-diagonal closed form, per point: H_k = d2 I + (d1_k - d2) r_k r_k^T / |r_k|^2, r_k = Omega_k.
-        # ``u`` is (6,), or (N, 6) with one twist per point (the batched vector environment stacks the points of
-        # many copies, each with its own twist); the arithmetic is the same element by element.
+        # Block-diagonal closed form, per point (:func:`~vsenvs.estimators.point_kernels.points_rhs`). ``u`` is
+        # (6,), or (N, 6) with one twist per point.
         alpha, damping, d2, d1_min = gains
-        x, y = s[:, 0], s[:, 1]
-        r = s * u[..., 2:3] - u[..., :2]
-        s_tilde = s_hat.reshape(-1, 2) - s
-        proj = r[:, 0] * s_tilde[:, 0] + r[:, 1] * s_tilde[:, 1]
-        sig2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
-        excited = sig2 > _TINY * _TINY
-        d1 = np.maximum(2.0 * damping * np.sqrt(alpha * sig2), d1_min)
-        coef = np.where(excited, (d1 - d2) * proj / np.where(excited, sig2, 1.0), 0.0)
-        ds = np.empty_like(s)
-        w0, w1, w2 = u[..., 3], u[..., 4], u[..., 5]
-        ds[:, 0] = x * y * w0 - (1.0 + x * x) * w1 + y * w2
-        ds[:, 1] = (1.0 + y * y) * w0 - x * y * w1 - x * w2
-        ds += r * chi[:, None] - d2 * s_tilde - coef[:, None] * r
-        dchi = u[..., 2] * chi * chi + (y * w0 - x * w1) * chi - alpha * proj
-        return ds.reshape(-1), dchi
+        twists = np.ascontiguousarray(np.broadcast_to(u, (s.shape[0], 6)), dtype=np.float64)
+        return points_rhs(np.ascontiguousarray(s, dtype=np.float64), twists,
+                          np.ascontiguousarray(s_hat, dtype=np.float64).reshape(-1),
+                          np.ascontiguousarray(chi, dtype=np.float64), alpha, damping, d2, d1_min)
+
+    def _batched_update(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
+                        dt: float, gains: tuple[float, float, float, float], max_step: float, max_substeps: int,
+                        rate_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The whole observer update with the assigned gain for B observers at once (compiled).
+
+        s0, s1: (B, N, 2); u: (B, 6); s_hat: (B, 2N); chi: (B, N). Returns ``(s_hat, chi, substeps (B,),
+        sigma_min (B,))`` (:func:`~vsenvs.estimators.point_kernels.points_update`).
+        """
+        alpha, damping, d2, d1_min = gains
+        return points_update(s0, s1, u, s_hat, chi, alpha, damping, d2, d1_min, dt, max_step, max_substeps,
+                             rate_step)
 
     def _sigma_min_grad(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:
         rows = self._rows(s, v)

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from vsenvs.sim.resolved_rate import panda_pose, panda_pose_jacobian
+
 __all__ = ["PandaKinematics", "URDF_JOINT_ORIGINS", "URDF_FLANGE"]
 
 #: (xyz, rpy) of panda_joint1 .. panda_joint7 in the URDF.
@@ -50,41 +52,23 @@ def _origin(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) ->
 class PandaKinematics:
     """Camera pose and camera Jacobian of a Panda carrying a camera at ``eMc`` on ``panda_hand``.
 
+    The chain is evaluated by the compiled kernels of :mod:`vsenvs.sim.resolved_rate`.
+
     Args:
         eMc: (4, 4) pose of the camera in the hand frame.
     """
 
     def __init__(self, eMc: np.ndarray) -> None:
-        self._O = np.stack([_origin(*o) for o in URDF_JOINT_ORIGINS])  # (7, 4, 4) joint origins
+        #: (7, 4, 4) joint origins of the URDF.
+        self.origins = np.ascontiguousarray(np.stack([_origin(*o) for o in URDF_JOINT_ORIGINS]))
         tail = _origin(*URDF_FLANGE[0]) @ _origin(*URDF_FLANGE[1])
         self._eMc = np.asarray(eMc, dtype=np.float64).copy()
-        self._tail = tail @ self._eMc  # link7 -> camera
-        self._local = self._O.copy()
-        self._frames = np.empty((7, 4, 4))
-
-    def _chain(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """World rotation/position of the camera, and axes (7, 3) and origins (7, 3) of the joints."""
-        c, s = np.cos(q)[:, None], np.sin(q)[:, None]
-        O, L = self._O, self._local
-        # O_k Rz(q_k): the first two columns turn by q_k; the third (the joint axis) and the translation stay.
-        L[:, :, 0] = c * O[:, :, 0] + s * O[:, :, 1]
-        L[:, :, 1] = c * O[:, :, 1] - s * O[:, :, 0]
-        T = L[0]
-        frames = self._frames
-        frames[0] = T
-        for k in range(1, 7):
-            T = T @ L[k]
-            frames[k] = T
-        M = T @ self._tail
-        return M[:3, :3], M[:3, 3], frames[:, :3, 2], frames[:, :3, 3]
+        #: (4, 4) link7 -> camera.
+        self.tail = np.ascontiguousarray(tail @ self._eMc)
 
     def camera_pose(self, q: np.ndarray) -> np.ndarray:
         """(4, 4) camera pose wMc at joints q (7,) rad."""
-        Rc, pc, _, _ = self._chain(q)
-        M = np.eye(4)
-        M[:3, :3] = Rc
-        M[:3, 3] = pc
-        return M
+        return panda_pose(self.origins, self.tail, np.ascontiguousarray(q, dtype=np.float64))
 
     def hand_pose(self, q: np.ndarray) -> np.ndarray:
         """(4, 4) pose of ``panda_hand`` in the world at joints q."""
@@ -96,12 +80,4 @@ class PandaKinematics:
 
     def camera_pose_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(wMc (4, 4), J (6, 7))`` with J the camera twist (v, w), camera frame, per unit joint velocity."""
-        Rc, pc, axes, origins = self._chain(q)
-        Jv = np.cross(axes, pc - origins)  # (7, 3): z_k x (p_c - p_k), world frame
-        J = np.empty((6, 7))
-        J[:3] = Rc.T @ Jv.T
-        J[3:] = Rc.T @ axes.T
-        M = np.eye(4)
-        M[:3, :3] = Rc
-        M[:3, 3] = pc
-        return M, J
+        return panda_pose_jacobian(self.origins, self.tail, np.ascontiguousarray(q, dtype=np.float64))

@@ -51,6 +51,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_positive
 from vsenvs.geometry import check_pose, homogeneous, integrate_pose, inverse, log_se3, rotation_about
+from vsenvs.sim import resolved_rate as rr
 from vsenvs.sim.panda_kinematics import PandaKinematics
 from vsenvs.sim.simulation import Simulation
 
@@ -96,59 +97,8 @@ _PANDA_FINGER_JOINTS = (9, 10)
 _PANDA_HAND_LINK = 8
 _PANDA_FINGER_OPENING = 0.04
 _PANDA_EFFORT = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
-_SV_EPS = 1e-9
 _VELOCITY_MARGIN = 0.95
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def _inv(M: np.ndarray) -> np.ndarray:
-    """Inverse of a rigid transform, without the argument checks of :func:`vsenvs.geometry.inverse`."""
-    out = np.eye(4)
-    Rt = M[:3, :3].T
-    out[:3, :3] = Rt
-    out[:3, 3] = -Rt @ M[:3, 3]
-    return out
-
-
-def _exp(u: np.ndarray) -> np.ndarray:
-    """``exp_se3(u)`` without argument checks (same formulas, Taylor series below 0.01 rad)."""
-    w = u[3:]
-    th2 = float(w @ w)
-    W = _skew(w)
-    W2 = W @ W
-    if th2 < 1e-4:
-        t4 = th2 * th2
-        a, b, c = 1.0 - th2 / 6.0 + t4 / 120.0, 0.5 - th2 / 24.0 + t4 / 720.0, 1.0 / 6.0 - th2 / 120.0 + t4 / 5040.0
-    else:
-        th = math.sqrt(th2)
-        a, b, c = math.sin(th) / th, (1.0 - math.cos(th)) / th2, (th - math.sin(th)) / (th2 * th)
-    M = np.eye(4)
-    M[:3, :3] += a * W + b * W2
-    M[:3, 3] = u[:3] + b * (W @ u[:3]) + c * (W2 @ u[:3])
-    return M
-
-
-def _log(M: np.ndarray) -> np.ndarray:
-    """``log_se3(M)`` without argument checks; defers to :func:`vsenvs.geometry.log_se3` near pi."""
-    R, t = M[:3, :3], M[:3, 3]
-    cos = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
-    if cos < -0.9:
-        return log_se3(M)
-    a = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    sin = math.sqrt(float(a @ a))
-    th = math.atan2(sin, cos)
-    th2 = th * th
-    w = a * (th / sin) if sin > 0.0 else a
-    if th2 < 1e-4:
-        k = 1.0 / 12.0 + th2 / 720.0 + th2 * th2 / 30240.0
-    else:
-        k = (1.0 - th * (1.0 + cos) / (2.0 * sin)) / th2
-    W = _skew(w)
-    Wt = W @ t
-    return np.concatenate([t - 0.5 * Wt + k * (W @ Wt), w])
+_NO_SCALING = np.zeros(0)
 
 
 class TwistResult(NamedTuple):
@@ -172,7 +122,7 @@ def _ratio(applied: np.ndarray, u: np.ndarray) -> float:
     uu = float(u @ u)
     if uu == 0.0:
         return 1.0
-    return float(np.clip(float(applied @ u) / uu, 0.0, 1.0))
+    return min(1.0, max(0.0, float(applied @ u) / uu))
 
 
 def _check_twist(u: object, dt: object) -> tuple[np.ndarray, float]:
@@ -400,96 +350,30 @@ class PandaRobot:
         return self._J.copy()
 
     # ------------------------------------------------------------------ motion
-    def _damping2(self, s: np.ndarray) -> float:
-        m = float(np.prod(s))
-        if m >= self.manipulability_threshold:
-            return 0.0
-        return (self.damping * (1.0 - m / self.manipulability_threshold)) ** 2
-
-    @staticmethod
-    def _dls(U: np.ndarray, s: np.ndarray, Vt: np.ndarray, r: np.ndarray, lam2: float) -> np.ndarray:
-        """Damped least-squares solution ``sum_i s_i / (s_i^2 + lam2) v_i (u_i . r)`` from an SVD of J."""
-        gain = np.where(s > _SV_EPS, s / (s * s + lam2), 0.0)
-        return Vt.T @ (gain * (U.T @ r))
-
-    def _plan(self, q0: np.ndarray, J: np.ndarray, r: np.ndarray, vmax_step: np.ndarray | None
-              ) -> tuple[np.ndarray, np.ndarray, float, tuple]:
-        """Joint step dq for the camera displacement r (6,) with damping, clamping and uniform scaling.
-
-        Returns ``(dq, active, lam2, svd_of_active_J)`` where ``active`` marks the joints left free.
-        """
-        active = np.ones(7, dtype=bool)
-        fixed = np.zeros(7)
-        U, s, Vt = np.linalg.svd(J, full_matrices=False)
-        lam2 = self._damping2(s)
-        for _ in range(8):
-            if not active.any():
-                dq = fixed.copy()
-                break
-            ra = r - J[:, ~active] @ fixed[~active]
-            dq = fixed.copy()
-            dq[active] = self._dls(U, s, Vt, ra, lam2)
-            q1 = q0 + dq
-            out = active & ((q1 > self.upper) | (q1 < self.lower))
-            if not out.any():
-                break
-            fixed[out] = np.clip(q1[out], self.lower[out], self.upper[out]) - q0[out]
-            active &= ~out
-            U, s, Vt = np.linalg.svd(J[:, active], full_matrices=False)
-        if vmax_step is not None:
-            peak = float(np.max(np.abs(dq) / vmax_step))
-            if peak > 1.0:
-                dq = dq / peak
-        return dq, active, lam2, (U, s, Vt)
+    def _plan(self, q0: np.ndarray, J: np.ndarray, r: np.ndarray, vmax_step: np.ndarray | None) -> np.ndarray:
+        """Joint step dq (7,) for the camera displacement r (6,) with damping, clamping and uniform scaling."""
+        return rr.plan(q0, J, r, _NO_SCALING if vmax_step is None else vmax_step, self.lower, self.upper,
+                       self.damping, self.manipulability_threshold)[0]
 
     def apply_camera_twist(self, u: np.ndarray, dt: float) -> TwistResult:
         """Move the camera with twist ``u`` (6,) (camera frame, (v, w), m/s and rad/s) for ``dt`` seconds."""
         u, dt = _check_twist(u, dt)
-        q0, M0, J = self._q, self._wMc, self._J
-        dq, active, lam2, (U, s, Vt) = self._plan(q0, J, u * dt, _VELOCITY_MARGIN * self.velocity_limits * dt)
-        u_plan = J @ dq / dt
-        cut = bool(np.linalg.norm(u_plan - u) > 1e-9 * max(1.0, float(np.linalg.norm(u))))
+        q0, M0 = self._q, self._wMc
         if self.control_mode == "kinematic":
-            q1, self._wMc, clipped = self._corrected_step(q0, M0, dq, u_plan * dt, active, lam2, (U, s, Vt),
-                                                          self.corrector_iterations)
-            peak = float(np.max(np.abs(q1 - q0) / (self.velocity_limits * dt)))
-            if peak > 1.0:
-                q1 = q0 + (q1 - q0) / peak
-                self._wMc = self._set_joints(q1)
-                clipped = True
-            self._q = q1
-            self._wMc, self._J = self._kinematics.camera_pose_and_jacobian(self._q)
-            cut = cut or clipped
+            kin = self._kinematics
+            self._q, self._wMc, self._J, applied, cut = rr.kinematic_step(
+                kin.origins, kin.tail, q0, M0, self._J, u, dt, self.velocity_limits, _VELOCITY_MARGIN,
+                self.lower, self.upper, self.damping, self.manipulability_threshold, self.corrector_iterations)
+            self._visuals_stale = True
         else:
+            dq = self._plan(q0, self._J, u * dt, _VELOCITY_MARGIN * self.velocity_limits * dt)
+            u_plan = self._J @ dq / dt
+            cut = bool(np.linalg.norm(u_plan - u) > 1e-9 * max(1.0, float(np.linalg.norm(u))))
             self._dynamic_step(q0, M0, u_plan, dt)
             self._read_state()
+            applied = rr.se3_log(rr.rigid_between(M0, self._wMc)) / dt
         self._qdot = (self._q - q0) / dt
-        applied = _log(_inv(M0) @ self._wMc) / dt
-        return TwistResult(applied=applied, ratio=_ratio(applied, u), limited=cut)
-
-    def _corrected_step(self, q0: np.ndarray, M0: np.ndarray, dq: np.ndarray, r_plan: np.ndarray,
-                        active: np.ndarray, lam2: float, svd: tuple,
-                        iterations: int = 2) -> tuple[np.ndarray, np.ndarray, bool]:
-        """q0 + dq corrected by chord-Newton steps towards the pose ``M0 exp(r_plan)``.
-
-        Returns ``(q1, wMc1, clipped)``; the arm is left at q1.
-        """
-        target = M0 @ _exp(r_plan)
-        q1 = q0 + dq
-        M1 = self._set_joints(q1)
-        U, s, Vt = svd
-        clipped = False
-        for _ in range(iterations):
-            e = _log(_inv(M1) @ target)
-            if float(np.max(np.abs(e))) < 1e-9:
-                break  # PyBullet's link poses are single precision (~3e-8): nothing left to correct
-            step = np.zeros(7)
-            step[active] = self._dls(U, s, Vt, e, lam2)
-            q_try = q1 + step
-            q1 = np.minimum(np.maximum(q_try, self.lower), self.upper)
-            clipped = clipped or bool(np.any(q1 != q_try))
-            M1 = self._set_joints(q1)
-        return q1, M1, clipped
+        return TwistResult(applied=applied, ratio=_ratio(applied, u), limited=bool(cut))
 
     def _dynamic_step(self, q0: np.ndarray, M0: np.ndarray, u_plan: np.ndarray, dt: float) -> None:
         """Resolved-rate control at the physics rate: before each sub-step, the velocity motors receive the joint
@@ -500,8 +384,8 @@ class PandaRobot:
         self._sim.set_timestep(h)
         q, M, J = q0, M0, self._J
         for k in range(1, n + 1):
-            r = _log(_inv(M) @ M0 @ _exp(u_plan * (k * h)))
-            dq, _, _, _ = self._plan(q, J, r, _VELOCITY_MARGIN * self.velocity_limits * h)
+            r = rr.se3_log(rr.rigid_between(M, M0 @ rr.se3_exp(u_plan * (k * h))))
+            dq = self._plan(q, J, r, _VELOCITY_MARGIN * self.velocity_limits * h)
             self._sim.set_joint_velocity_motors(self._name, self._joints, dq / h, _PANDA_EFFORT)
             self._sim.step(1)
             if k < n:
@@ -521,13 +405,13 @@ class PandaRobot:
         q = np.clip(self._q, lo, hi)
         for _ in range(iterations):
             M, J = self._kinematics.camera_pose_and_jacobian(q)
-            e = _log(_inv(M) @ target)
+            e = rr.se3_log(rr.rigid_between(M, target))
             if float(np.linalg.norm(e)) < 1e-6:
                 return True
             norm = float(np.linalg.norm(e))
             if norm > 0.2:
                 e = e * (0.2 / norm)
-            dq, _, _, _ = self._plan(q, J, e, None)
+            dq = self._plan(q, J, e, None)
             q = np.clip(q + dq, lo, hi)
         return False
 
@@ -543,7 +427,7 @@ class PandaRobot:
             if norm > 0.2:
                 e = e * (0.2 / norm)
             J = self._jacobian(q, M)
-            dq, _, _, _ = self._plan(q, J, e, None)
+            dq = self._plan(q, J, e, None)
             q = np.clip(q + dq, self.lower, self.upper)
         M = self._set_joints(q)
         e = log_se3(inverse(M) @ target)

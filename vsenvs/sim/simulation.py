@@ -21,12 +21,13 @@ import contextlib
 import math
 from collections.abc import Callable, Iterator, Sequence
 
+import cv2
 import numpy as np
 import pybullet as p
 import pybullet_data
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
-from vsenvs.camera import PinholeCamera
+from vsenvs.camera import PinholeCamera, gl_view_matrix
 from vsenvs.geometry import check_pose
 from vsenvs.sim.meshes import TriangleMesh, cylinder_mesh, sphere_mesh
 from vsenvs.sim.targets import (
@@ -44,6 +45,7 @@ DEFAULT_RENDER_NEAR = 0.01
 DEFAULT_RENDER_FAR = 10.0
 GROUND_TOP_Z = -0.005
 _EXTERNAL_EYE = (1.25, 0.95, 0.85)
+_MAX_VISUAL_SHAPES = 64  # clear_targets resets the render client beyond this many shapes
 _EXTERNAL_TARGET = (0.3, 0.0, 0.25)
 
 
@@ -154,6 +156,8 @@ class Simulation:
         self._targets: dict[str, Target] = {}
         self._target_bodies: dict[str, list[int]] = {}
         self._shape_cache: dict[tuple, int] = {}
+        self._body_shape: dict[int, int] = {}  # target body -> its visual shape
+        self._idle: dict[int, list[int]] = {}  # visual shape -> bodies of cleared targets, kept for reuse
         self._snapshots: dict[int, int] = {}
         self._projection_cache: dict[PinholeCamera, list[float]] = {}
         self._pre_render_hooks: list[Callable[[], None]] = []
@@ -407,6 +411,11 @@ class Simulation:
             self._target_bodies[name] = build()
             self._render_used = True
         self._pending.clear()
+        for bodies in self._idle.values():  # what the new targets did not reuse
+            for body in bodies:
+                p.removeBody(body, physicsClientId=self._render)
+                del self._body_shape[body]
+        self._idle.clear()
 
     def _check_new_target(self, name: str) -> None:
         self._check_open()
@@ -421,9 +430,23 @@ class Simulation:
 
     def _bodies_at(self, shape: int, positions: np.ndarray,
                    orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> list[int]:
-        ids = p.createMultiBody(0.0, -1, shape, baseOrientation=list(orientation),
-                                batchPositions=[list(map(float, q)) for q in positions], physicsClientId=self._render)
-        return list(ids) if isinstance(ids, (tuple, list)) else [int(ids)]
+        """Bodies of ``shape`` at ``positions`` (N, 3): bodies of cleared targets with the same shape are moved
+        there (a reset that redraws the same targets costs a few microseconds per body instead of a rebuild)."""
+        idle = self._idle.get(shape, [])
+        ids = []
+        while idle and len(ids) < len(positions):
+            body = idle.pop()
+            p.resetBasePositionAndOrientation(body, list(map(float, positions[len(ids)])), list(orientation),
+                                              physicsClientId=self._render)
+            ids.append(body)
+        rest = positions[len(ids):]
+        if len(rest):
+            new = p.createMultiBody(0.0, -1, shape, baseOrientation=list(orientation),
+                                    batchPositions=[list(map(float, q)) for q in rest], physicsClientId=self._render)
+            new = list(new) if isinstance(new, (tuple, list)) else [int(new)]
+            self._body_shape.update(dict.fromkeys(new, shape))
+            ids.extend(new)
+        return ids
 
     def _sphere_shape(self, radius: float, rgba: tuple) -> int:
         return self._visual(("sphere", radius, rgba), shapeType=p.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba))
@@ -566,18 +589,29 @@ class Simulation:
         if self._pending.pop(name, None) is None:
             for body in self._target_bodies.pop(name):
                 p.removeBody(body, physicsClientId=self._render)
+                del self._body_shape[body]
         del self._targets[name]
 
     def clear_targets(self) -> None:
-        """Remove every target and free their shapes (resets the render client)."""
+        """Remove every target.
+
+        Their bodies are kept aside until the next render, which moves those of the same visual shape to the new
+        targets and removes the others; once more than 64 visual shapes have been created (targets of changing
+        geometry), the render client is reset and every shape freed.
+        """
         self._check_open()
-        if self._render_used:
+        for bodies in self._target_bodies.values():
+            for body in bodies:
+                self._idle.setdefault(self._body_shape[body], []).append(body)
+        if self._render_used and len(self._shape_cache) > _MAX_VISUAL_SHAPES:
             p.resetSimulation(physicsClientId=self._render)
             self._render_used = False
+            self._shape_cache.clear()
+            self._body_shape.clear()
+            self._idle.clear()
         self._targets.clear()
         self._target_bodies.clear()
         self._pending.clear()
-        self._shape_cache.clear()
 
     # ------------------------------------------------------------------ rendering
     def _projection(self, camera: PinholeCamera) -> list[float]:
@@ -590,14 +624,14 @@ class Simulation:
     def _raw_render(self, client: int, camera: PinholeCamera, wMc: np.ndarray, ambient: float, diffuse: float,
                     segmentation: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         W, H = camera.width, camera.height
-        view = camera.pybullet_view_matrix(wMc)
+        view = gl_view_matrix(wMc)  # wMc was checked by the caller
         light = (-wMc[:3, 2]).tolist()
         flags = 0 if segmentation else p.ER_NO_SEGMENTATION_MASK
         _, _, rgba, depth, seg = p.getCameraImage(
             W, H, view, self._projection(camera), lightDirection=light, shadow=0, lightAmbientCoeff=ambient,
             lightDiffuseCoeff=diffuse, lightSpecularCoeff=0.0, renderer=p.ER_TINY_RENDERER, flags=flags,
             physicsClientId=client)
-        rgb = np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(H, W, 4)[:, :, :3])
+        rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(H, W, 4), cv2.COLOR_RGBA2RGB)
         d = np.asarray(depth, dtype=np.float64).reshape(H, W)
         s = np.asarray(seg).reshape(H, W) if segmentation else None
         return rgb, d, s

@@ -1,0 +1,145 @@
+"""Compiled kernels of the active-SfM observer for points in planar projection (numba, ``cache=True``).
+
+The observer of :class:`~vsenvs.estimators.active_sfm.ActiveSfMObserver` with the assigned gain is block diagonal
+for :class:`~vsenvs.estimators.sfm_models.PerspectivePointsModel`: every point ``(x, y, chi = 1/Z)`` evolves on its
+own, with ``H_k = d2 I + (d1_k - d2) r_k r_k^T / |r_k|^2``, ``r_k = Omega_k = (x vz - vx, y vz - vy)`` and
+``d1_k = max(2 zeta sqrt(alpha) |r_k|, d1_min)``. :func:`points_rhs` evaluates that right-hand side,
+:func:`points_update` runs one whole ``update`` (sub-step count, interpolated measurement, RK4) for a batch of
+observers at once (one observer per row; the batched vector environment passes all its copies).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["points_rhs", "points_update", "points_sigma_min"]
+
+_TINY2 = 1e-24  # |r_k|^2 below this: the point is not excited and its block is d2 I
+
+
+@njit(cache=True)
+def _rhs_point(x: float, y: float, sh0: float, sh1: float, chi: float, u: np.ndarray, alpha: float,
+               damping: float, d2: float, d1_min: float) -> tuple[float, float, float]:
+    """``(d s_hat_x, d s_hat_y, d chi_hat)`` of one point at the measured (x, y) and the estimate (sh0, sh1, chi)."""
+    w0, w1, w2 = u[3], u[4], u[5]
+    r0 = x * u[2] - u[0]
+    r1 = y * u[2] - u[1]
+    st0 = sh0 - x
+    st1 = sh1 - y
+    proj = r0 * st0 + r1 * st1
+    sig2 = r0 * r0 + r1 * r1
+    coef = 0.0
+    if sig2 > _TINY2:
+        d1 = max(2.0 * damping * math.sqrt(alpha * sig2), d1_min)
+        coef = (d1 - d2) * proj / sig2
+    ds0 = x * y * w0 - (1.0 + x * x) * w1 + y * w2 + r0 * chi - d2 * st0 - coef * r0
+    ds1 = (1.0 + y * y) * w0 - x * y * w1 - x * w2 + r1 * chi - d2 * st1 - coef * r1
+    dchi = u[2] * chi * chi + (y * w0 - x * w1) * chi - alpha * proj
+    return ds0, ds1, dchi
+
+
+@njit(cache=True)
+def points_rhs(s: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray, alpha: float, damping: float,
+               d2: float, d1_min: float) -> tuple[np.ndarray, np.ndarray]:
+    """Observer right-hand side of M points: s (M, 2), u (M, 6) (one twist per point), s_hat (2M,), chi (M,).
+
+    Returns ``(d s_hat (2M,), d chi_hat (M,))``.
+    """
+    m = s.shape[0]
+    ds = np.empty(2 * m)
+    dchi = np.empty(m)
+    for k in range(m):
+        ds[2 * k], ds[2 * k + 1], dchi[k] = _rhs_point(s[k, 0], s[k, 1], s_hat[2 * k], s_hat[2 * k + 1], chi[k],
+                                                       u[k], alpha, damping, d2, d1_min)
+    return ds, dchi
+
+
+@njit(cache=True)
+def points_sigma_min(s: np.ndarray, v: np.ndarray) -> float:
+    """Observability ``min_k |A_k v|^2 = min_k |(x_k vz - vx, y_k vz - vy)|^2`` of points s (N, 2), v (3,) m/s."""
+    low = np.inf
+    for k in range(s.shape[0]):
+        r0 = s[k, 0] * v[2] - v[0]
+        r1 = s[k, 1] * v[2] - v[1]
+        low = min(low, r0 * r0 + r1 * r1)
+    return low
+
+
+@njit(cache=True)
+def _fast_rate(s: np.ndarray, u: np.ndarray, chi: np.ndarray, sqrt_alpha: float, damping: float, d2: float,
+               d1_min: float) -> float:
+    """Fastest mode (1/s) of one observer's error system (``ActiveSfMObserver._fast_rate`` for these points)."""
+    big = 0.0
+    for k in range(s.shape[0]):
+        r0 = s[k, 0] * u[2] - u[0]
+        r1 = s[k, 1] * u[2] - u[1]
+        big = max(big, r0 * r0 + r1 * r1)
+    lam = sqrt_alpha * math.sqrt(big)
+    D = max(2.0 * damping * lam, d1_min)
+    disc = D * D - 4.0 * lam * lam
+    root = 0.5 * (D + math.sqrt(disc)) if disc >= 0.0 else lam
+    linear = max(root, d2)
+    v = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    w = math.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5])
+    return linear + 2.0 * v * np.max(np.abs(chi)) + 2.0 * w
+
+
+@njit(cache=True)
+def points_update(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
+                  alpha: float, damping: float, d2: float, d1_min: float, dt: float, max_step: float,
+                  max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One observer update of B observers of N points each over dt seconds.
+
+    Args:
+        s0, s1: (B, N, 2) measurements at the start and the end of the interval (normalized coordinates).
+        u: (B, 6) twist of each observer's camera (m/s, rad/s), camera frame.
+        s_hat: (B, 2N) and chi: (B, N): the observer states at the start.
+        rate_step: sub-steps are chosen so that ``rate * h <= rate_step`` for the fastest mode, and ``h <= max_step``.
+
+    Returns:
+        ``(s_hat (B, 2N), chi (B, N), substeps (B,), sigma_min (B,))`` at the end of the interval, sigma_min
+        being ``min_k |r_k|^2`` at s1.
+    """
+    B, N = s0.shape[0], s0.shape[1]
+    out_s = s_hat.copy()
+    out_c = chi.copy()
+    steps = np.empty(B, dtype=np.int64)
+    sig_min = np.empty(B)
+    sqrt_alpha = math.sqrt(alpha)
+    for b in range(B):
+        ub = u[b]
+        fast = max(_fast_rate(s0[b], ub, chi[b], sqrt_alpha, damping, d2, d1_min),
+                   _fast_rate(s1[b], ub, chi[b], sqrt_alpha, damping, d2, d1_min))
+        n = max(math.ceil(dt * fast / rate_step), math.ceil(dt / max_step), 1)
+        n = min(n, max_substeps)
+        steps[b] = n
+        h = dt / n
+        for k in range(N):
+            x0, y0 = s0[b, k, 0], s0[b, k, 1]
+            dx, dy = s1[b, k, 0] - x0, s1[b, k, 1] - y0
+            a0, a1, c = out_s[b, 2 * k], out_s[b, 2 * k + 1], out_c[b, k]
+            for i in range(n):
+                t0 = i / n
+                tm = t0 + 0.5 / n
+                t1 = t0 + 1.0 / n
+                xa, ya = x0 + t0 * dx, y0 + t0 * dy
+                xm, ym = x0 + tm * dx, y0 + tm * dy
+                xb, yb = x0 + t1 * dx, y0 + t1 * dy
+                p1, q1, c1 = _rhs_point(xa, ya, a0, a1, c, ub, alpha, damping, d2, d1_min)
+                p2, q2, c2 = _rhs_point(xm, ym, a0 + 0.5 * h * p1, a1 + 0.5 * h * q1, c + 0.5 * h * c1, ub,
+                                        alpha, damping, d2, d1_min)
+                p3, q3, c3 = _rhs_point(xm, ym, a0 + 0.5 * h * p2, a1 + 0.5 * h * q2, c + 0.5 * h * c2, ub,
+                                        alpha, damping, d2, d1_min)
+                p4, q4, c4 = _rhs_point(xb, yb, a0 + h * p3, a1 + h * q3, c + h * c3, ub, alpha, damping, d2,
+                                        d1_min)
+                a0 = a0 + (h / 6.0) * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+                a1 = a1 + (h / 6.0) * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+                c = c + (h / 6.0) * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+            if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(c)):
+                raise FloatingPointError("observer state became non-finite; reduce alpha or the velocity")
+            out_s[b, 2 * k], out_s[b, 2 * k + 1], out_c[b, k] = a0, a1, c
+        sig_min[b] = points_sigma_min(s1[b], ub)
+    return out_s, out_c, steps, sig_min
