@@ -45,6 +45,7 @@ from vsenvs.envs.observers import DEFAULT_POINT_ALPHA
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
 from vsenvs.estimators.active_sfm import _RATE_STEP, ActiveSfMObserver
 from vsenvs.estimators.sfm_models import PerspectivePointsModel
+from vsenvs.sim.resolved_rate import integrate_twists
 from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
 
 __all__ = ["make_vec", "BatchedPointDepthEnv", "to_sb3", "SUPPORTED_ENV_IDS"]
@@ -71,31 +72,6 @@ def make_vec(env_id: str, num_envs: int, robot: str = "free", autoreset_mode: st
     if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
     return BatchedPointDepthEnv(int(num_envs), _MODES[mode], env_id=env_id, **kwargs)
-
-
-def _exp_se3_batch(xi: np.ndarray) -> np.ndarray:
-    """(B, 4, 4) ``exp_se3`` of (B, 6) twists, with the formulas of :func:`vsenvs.geometry.exp_se3`."""
-    B = xi.shape[0]
-    w = xi[:, 3:]
-    theta2 = np.einsum("bi,bi->b", w, w)
-    small = theta2 < 1e-4
-    t4 = theta2 * theta2
-    theta = np.sqrt(np.where(small, 1.0, theta2))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a = np.where(small, 1.0 - theta2 / 6.0 + t4 / 120.0, np.sin(theta) / theta)
-        b = np.where(small, 0.5 - theta2 / 24.0 + t4 / 720.0, (1.0 - np.cos(theta)) / theta2)
-        c = np.where(small, 1.0 / 6.0 - theta2 / 120.0 + t4 / 5040.0, (theta - np.sin(theta)) / (theta2 * theta))
-    W = np.zeros((B, 3, 3))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    W2 = W @ W
-    eye = np.eye(3)
-    M = np.zeros((B, 4, 4))
-    M[:, :3, :3] = eye + a[:, None, None] * W + b[:, None, None] * W2
-    V = eye + b[:, None, None] * W + c[:, None, None] * W2
-    M[:, :3, 3] = (V @ xi[:, :3, None])[:, :, 0]
-    M[:, 3, 3] = 1.0
-    return M
 
 
 _CLASSES = {"vsenvs/PointDepth-v0": PointDepthEnv, "vsenvs/IBVSReach-v0": IBVSReachEnv,
@@ -273,10 +249,7 @@ class BatchedPointDepthEnv(VectorEnv):
         v = np.where(over[:, None], v * (self.vmax / np.where(over, speed, 1.0))[:, None], v)
         u = np.concatenate([v, a[:, 3:] * self.wmax], axis=1)
         # Free camera: wMc @ exp(u dt), re-orthonormalised.
-        M = self._wMc[go] @ _exp_se3_batch(u[go] * self.dt)
-        U, _, Vt = np.linalg.svd(M[:, :3, :3])
-        M[:, :3, :3] = U @ Vt
-        self._wMc[go] = M
+        self._wMc[go] = integrate_twists(self._wMc[go], np.ascontiguousarray(u[go]), self.dt)
         self._twist[go] = u[go]
         self._t[go] += self.dt
         self._measure(go)

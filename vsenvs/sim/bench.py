@@ -1,6 +1,7 @@
 """Timings of the bare simulator operations an environment step is made of (for ``vsenvs speed``).
 
-Each function returns the per-call durations in seconds of ``n`` calls, measured with ``time.perf_counter``.
+Each function returns the per-call durations in seconds of ``n`` calls after one warm-up call, measured with
+``time.perf_counter``.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ __all__ = ["time_step_simulation", "time_pybullet_jacobian", "time_render_target
 
 
 def _timed(fn, n: int) -> np.ndarray:
+    fn()  # warm-up: the first call builds what later calls reuse (the targets' bodies, solver state)
     out = np.empty(n)
     for i in range(n):
         t0 = time.perf_counter()

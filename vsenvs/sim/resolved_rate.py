@@ -26,6 +26,7 @@ __all__ = [
     "se3_exp",
     "se3_log",
     "rigid_between",
+    "integrate_twists",
     "panda_pose",
     "panda_pose_jacobian",
     "masked_svd",
@@ -36,6 +37,7 @@ __all__ = [
     "damping2",
     "plan",
     "kinematic_step",
+    "reaches",
 ]
 
 #: Singular values at or below this are treated as zero by the least-squares inverse.
@@ -147,6 +149,35 @@ def rigid_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
         C[i, 3] = A[0, i] * (B[0, 3] - A[0, 3]) + A[1, i] * (B[1, 3] - A[1, 3]) + A[2, i] * (B[2, 3] - A[2, 3])
     C[3, 3] = 1.0
     return C
+
+
+@njit(cache=True)
+def integrate_twists(wMc: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """Poses (B, 4, 4) after moving B frames wMc (B, 4, 4) with constant body twists u (B, 6) for dt seconds:
+    ``wMc exp(u dt)``, the rotation brought back onto SO(3) by one Newton step of the polar decomposition
+    ``R <- (R + R^-T) / 2`` (which takes a rotation that is orthonormal to 1e-12 to round-off)."""
+    B = wMc.shape[0]
+    out = np.empty((B, 4, 4))
+    for b in range(B):
+        M = _mul4(wMc[b], se3_exp(u[b] * dt))
+        c00 = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
+        c01 = M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]
+        c02 = M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]
+        c10 = M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]
+        c11 = M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]
+        c12 = M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]
+        c20 = M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]
+        c21 = M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]
+        c22 = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        det = M[0, 0] * c00 + M[0, 1] * c01 + M[0, 2] * c02
+        C = ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))  # cofactors: R^-T = C / det
+        for i in range(3):
+            for j in range(3):
+                out[b, i, j] = 0.5 * (M[i, j] + C[i][j] / det)
+            out[b, i, 3] = M[i, 3]
+        out[b, 3, 0] = out[b, 3, 1] = out[b, 3, 2] = 0.0
+        out[b, 3, 3] = 1.0
+    return out
 
 
 # ===================================================================== kinematics
@@ -456,3 +487,24 @@ def kinematic_step(O: np.ndarray, tail: np.ndarray, q0: np.ndarray, M0: np.ndarr
     M1, J1 = panda_pose_jacobian(O, tail, q1)
     applied = se3_log(rigid_between(M0, M1)) / dt
     return q1, M1, J1, applied, limited
+
+
+@njit(cache=True)
+def reaches(O: np.ndarray, tail: np.ndarray, q0: np.ndarray, target: np.ndarray, lower: np.ndarray,
+            upper: np.ndarray, margin: float, damping: float, threshold: float, iterations: int) -> bool:
+    """Whether damped Newton steps from q0 (n,) kept within ``[lower + margin, upper - margin]`` bring the camera
+    to ``target`` (4, 4) to 1e-6 (m, rad) in at most ``iterations`` steps; each step is :func:`plan` (joint range
+    ``[lower, upper]``) of the pose error capped at 0.2."""
+    lo, hi = lower + margin, upper - margin
+    q = np.minimum(np.maximum(q0, lo), hi)
+    for _ in range(iterations):
+        M, J = panda_pose_jacobian(O, tail, q)
+        e = se3_log(rigid_between(M, target))
+        norm = math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2 + e[3] ** 2 + e[4] ** 2 + e[5] ** 2)
+        if norm < 1e-6:
+            return True
+        if norm > 0.2:
+            e = e * (0.2 / norm)
+        dq = plan(q, J, e, np.empty(0), lower, upper, damping, threshold)[0]
+        q = np.minimum(np.maximum(q + dq, lo), hi)
+    return False

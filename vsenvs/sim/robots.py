@@ -50,7 +50,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_positive
-from vsenvs.geometry import check_pose, homogeneous, integrate_pose, inverse, log_se3, rotation_about
+from vsenvs.geometry import check_pose, homogeneous, inverse, log_se3, rotation_about
 from vsenvs.sim import resolved_rate as rr
 from vsenvs.sim.panda_kinematics import PandaKinematics
 from vsenvs.sim.simulation import Simulation
@@ -182,7 +182,7 @@ class FreeCamera:
     def apply_camera_twist(self, u: np.ndarray, dt: float) -> TwistResult:
         """Move with the constant twist ``u`` (camera frame) for ``dt`` s exactly; applied == u, ratio 1."""
         u, dt = _check_twist(u, dt)
-        self._wMc = integrate_pose(self._wMc, u, dt)
+        self._wMc = rr.integrate_twists(self._wMc.reshape(1, 4, 4), u.reshape(1, 6), dt)[0]
         self._qdot = u.copy()
         return TwistResult(applied=u.copy(), ratio=1.0, limited=False)
 
@@ -399,21 +399,11 @@ class PandaRobot:
         Damped Newton iterations from the current joints on the numpy kinematics (no change to the arm's state);
         environments use it to draw only goals the arm can reach from where it starts.
         """
-        target = check_pose("wMc", wMc)
+        target = np.ascontiguousarray(check_pose("wMc", wMc))
         margin = float(margin)
-        lo, hi = self.lower + margin, self.upper - margin
-        q = np.clip(self._q, lo, hi)
-        for _ in range(iterations):
-            M, J = self._kinematics.camera_pose_and_jacobian(q)
-            e = rr.se3_log(rr.rigid_between(M, target))
-            if float(np.linalg.norm(e)) < 1e-6:
-                return True
-            norm = float(np.linalg.norm(e))
-            if norm > 0.2:
-                e = e * (0.2 / norm)
-            dq = self._plan(q, J, e, None)
-            q = np.clip(q + dq, lo, hi)
-        return False
+        kin = self._kinematics
+        return bool(rr.reaches(kin.origins, kin.tail, self._q, target, self.lower, self.upper, margin, self.damping,
+                               self.manipulability_threshold, int(iterations)))
 
     def _inverse_kinematics(self, target: np.ndarray, iterations: int = 300) -> np.ndarray:
         """Joint positions whose camera pose is ``target``, by damped Newton steps from home within the limits."""
