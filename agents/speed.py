@@ -6,7 +6,11 @@ reported: a machine that slows down for a while slows every configuration alike,
 
 References: gymnasium's ``Pendulum-v1`` and, when panda-gym is installed, ``PandaReach-v3`` (random actions).
 Bare operations: a PyBullet ``stepSimulation`` of a scene with the Panda, a ``calculateJacobian`` of the Panda,
-and an eye-in-hand render of four point markers alone at the observation size.
+and an eye-in-hand render of four point markers alone at the observation size (after one warm-up call).
+
+Two statistics per row: calls per second over a batch (steps per second for an environment, resets included; the
+calls of a bare operation), and the median duration of one call (for an environment, of one ``step``, resets
+excluded). The cost of an env step with pixels over the bare render is reported both ways.
 """
 
 from __future__ import annotations
@@ -53,41 +57,44 @@ class SpeedConfig:
     """copies in the vector-env comparison"""
 
 
-def _env_runner(env_id: str, steps: int, seed: int, **kwargs: Any) -> Callable[[], float]:
+def _env_runner(env_id: str, steps: int, seed: int, **kwargs: Any) -> Callable[[], tuple[float, float]]:
     env = gym.make(env_id, **kwargs)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
 
-    def run() -> float:
+    def run() -> tuple[float, float]:
+        durations = np.empty(steps)
         t0 = time.perf_counter()
-        for a in actions:
+        for i, a in enumerate(actions):
+            t = time.perf_counter()
             _, _, terminated, truncated, _ = env.step(a)
+            durations[i] = time.perf_counter() - t
             if terminated or truncated:
                 env.reset()
-        return steps / (time.perf_counter() - t0)
+        return steps / (time.perf_counter() - t0), float(np.median(durations))
 
     run()  # warm-up (caches, first reset)
     return run
 
 
-def _vector_runner(make: Callable[[], Any], steps: int, seed: int) -> Callable[[], float]:
+def _vector_runner(make: Callable[[], Any], steps: int, seed: int) -> Callable[[], tuple[float, float | None]]:
     venv = make()
     venv.reset(seed=seed)
     venv.action_space.seed(seed)
     actions = [venv.action_space.sample() for _ in range(steps)]
 
-    def run() -> float:
+    def run() -> tuple[float, float | None]:
         t0 = time.perf_counter()
         for a in actions:
             venv.step(a)
-        return steps * venv.num_envs / (time.perf_counter() - t0)
+        return steps * venv.num_envs / (time.perf_counter() - t0), None
 
     run()
     return run
 
 
-def _primitive_runner(name: str) -> Callable[[], float]:
+def _primitive_runner(name: str) -> Callable[[], tuple[float, float]]:
     from vsenvs.camera import PinholeCamera
     from vsenvs.sim import bench
 
@@ -95,13 +102,33 @@ def _primitive_runner(name: str) -> Callable[[], float]:
     fn = {"pybullet stepSimulation (Panda)": lambda: bench.time_step_simulation(200),
           "pybullet calculateJacobian (Panda)": lambda: bench.time_pybullet_jacobian(200),
           "render 84x84, 4 markers alone": lambda: bench.time_render_targets(camera, 100)}[name]
-    # calls per second over the batch (total time / calls), the statistic of the env rows (steps per second)
-    return lambda: 1.0 / float(np.mean(fn()))
+    def run() -> tuple[float, float]:
+        durations = fn()
+        # calls per second over the batch (total time / calls), like the env rows' steps per second
+        return 1.0 / float(np.mean(durations)), float(np.median(durations))
+
+    return run
 
 
 def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Measure every configuration; returns a JSON-able dict with per-round rates and medians (per second)."""
-    runners: dict[str, Callable[[], float]] = {}
+    """Measure every configuration; returns a JSON-able dict with per-round rates and medians (per second).
+
+    Raises:
+        ValueError: before anything is measured, for an unknown environment id, ``robot``, ``obs_mode`` or vector
+            environment, or a non-positive number of steps, rounds or copies.
+    """
+    from vsenvs.vector import SUPPORTED_ENV_IDS
+
+    for name, values, known in (("env_ids", config.env_ids, vsenvs.ENV_IDS), ("robots", config.robots, ROBOTS),
+                                ("obs_modes", config.obs_modes, OBS_MODES),
+                                ("vector_envs", config.vector_envs, SUPPORTED_ENV_IDS)):
+        for value in values:
+            if value not in known:
+                raise ValueError(f"{name} must be among {', '.join(known)}; got {value!r}")
+    for name in ("steps", "repeats", "num_envs"):
+        if getattr(config, name) < 1:
+            raise ValueError(f"{name} must be a positive integer, got {getattr(config, name)!r}")
+    runners: dict[str, Callable[[], tuple[float, float | None]]] = {}
     meta: dict[str, dict[str, Any]] = {}
     for env_id in config.env_ids:
         for robot in config.robots:
@@ -133,12 +160,22 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
         meta[key_b] = {"kind": "vector", "env_id": env_id}
         meta[key_s] = {"kind": "vector", "env_id": env_id}
     rates: dict[str, list[float]] = {k: [] for k in runners}
+    calls: dict[str, list[float]] = {k: [] for k in runners}
     for r in range(config.repeats):
         for key, run in runners.items():
             if progress is not None:
                 progress(f"round {r + 1}/{config.repeats}: {key}")
-            rates[key].append(run())
-    results = {key: {**meta[key], "rates": rates[key], "median": float(np.median(rates[key]))} for key in runners}
+            rate, call = run()
+            rates[key].append(rate)
+            if call is not None:
+                calls[key].append(call * 1e6)
+    results = {}
+    for key in runners:
+        row = {**meta[key], "rates": rates[key], "median": float(np.median(rates[key]))}
+        if calls[key]:
+            row["call_us"] = calls[key]
+            row["call_us_median"] = float(np.median(calls[key]))
+        results[key] = row
     return {"machine": _machine(), "config": {"steps": config.steps, "repeats": config.repeats,
                                               "num_envs": config.num_envs}, "results": results,
             "ratios": _ratios(results)}
@@ -152,15 +189,17 @@ def _machine() -> dict[str, Any]:
 def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
     out: dict[str, float] = {}
     ref = results.get("PandaReach-v3", {}).get("median")
-    render = results.get("render 84x84, 4 markers alone", {}).get("median")
+    bare = results.get("render 84x84, 4 markers alone", {})
     for key, row in results.items():
         if row["kind"] != "env":
             continue
         if ref and row["obs_mode"] == "features":
             out[f"{key} / PandaReach-v3"] = row["median"] / ref
-        if render and row["obs_mode"] == "rgb":
-            # Cost of an env step over the cost of the bare render (inverse ratio of rates).
-            out[f"step cost / bare render: {key}"] = render / row["median"]
+        if bare and row["obs_mode"] == "rgb":
+            # The cost of a step over that of the bare render: per call (medians, resets excluded), and per second
+            # of throughput (resets and every slow call included).
+            out[f"step / bare render, median per call: {key}"] = row["call_us_median"] / bare["call_us_median"]
+            out[f"step / bare render, throughput: {key}"] = bare["median"] / row["median"]
     for key, row in results.items():
         if row["kind"] == "vector" and "make_vec" in key:
             sync = key.replace("make_vec", "SyncVectorEnv")
@@ -171,9 +210,11 @@ def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
 
 def format_table(report: dict[str, Any]) -> str:
     """The report as a Markdown table (steps or calls per second, median over rounds) followed by the ratios."""
-    lines = ["| configuration | per second (median) | rounds (min-max) |", "|---|---:|---:|"]
+    lines = ["| configuration | per second (median) | rounds (min-max) | median per call (us) |",
+             "|---|---:|---:|---:|"]
     for key, row in report["results"].items():
-        lines.append(f"| {key} | {row['median']:,.0f} | {min(row['rates']):,.0f}-{max(row['rates']):,.0f} |")
+        call = f"{row['call_us_median']:,.1f}" if "call_us_median" in row else "-"
+        lines.append(f"| {key} | {row['median']:,.0f} | {min(row['rates']):,.0f}-{max(row['rates']):,.0f} | {call} |")
     lines += ["", "| ratio | value |", "|---|---:|"]
     for key, value in report["ratios"].items():
         lines.append(f"| {key} | {value:.2f} |")

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from vsenvs.camera import DEFAULT_FOV_Y_DEG, DEFAULT_HEIGHT, DEFAULT_WIDTH, PinholeCamera
+from vsenvs.camera import DEFAULT_FOV_Y_DEG, DEFAULT_HEIGHT, DEFAULT_WIDTH, PinholeCamera, gl_view_matrix
 from vsenvs.geometry import exp_se3, inverse
 
 
@@ -120,3 +120,12 @@ def test_opengl_matrices_map_camera_points_to_the_documented_ndc():
     assert np.isclose(cam.depth_from_buffer(d, 0.1, 5.0), cP[2])
     np.testing.assert_allclose(cam.depth_from_buffer(np.array([0.0, 1.0]), 0.1, 5.0), [0.1, 5.0])
     np.testing.assert_allclose(inverse(wMc) @ wP, np.append(cP, 1.0), atol=1e-12)
+
+
+def test_gl_view_matrix_is_the_flipped_inverse_pose_column_major() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        wMc = exp_se3(rng.normal(0.0, 1.0, 6))
+        expected = (np.diag([1.0, -1.0, -1.0, 1.0]) @ inverse(wMc)).T.reshape(-1)
+        np.testing.assert_allclose(gl_view_matrix(wMc), expected, atol=1e-14)
+        np.testing.assert_allclose(PinholeCamera.pybullet_view_matrix(wMc), expected, atol=1e-14)

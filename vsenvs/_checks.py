@@ -34,7 +34,9 @@ def as_array(name: str, value: object, shape: Sequence[int | None] | None = None
         if not ok:
             expected = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "")
             raise ValueError(f"{name} must have shape {expected}), got shape {arr.shape}")
-    if not np.isfinite(arr).all():
+    flat = arr.reshape(-1)
+    # x . x is finite exactly when every entry is, unless it overflows: then the element-wise check decides.
+    if not math.isfinite(flat @ flat) and not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr.tolist() if arr.size <= 16 else 'an array with NaN/inf'}")
     return arr
 

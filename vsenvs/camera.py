@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_positive
 from vsenvs.geometry import check_pose
@@ -49,11 +50,23 @@ class Projection(NamedTuple):
 def gl_view_matrix(wMc: np.ndarray) -> list[float]:
     """The 16 floats of :meth:`PinholeCamera.pybullet_view_matrix` for a pose wMc (4, 4) known to be rigid (not
     checked: the renderer checks it once)."""
-    R, t = wMc[:3, :3], wMc[:3, 3]
-    cMw = np.eye(4)
-    cMw[:3, :3] = R.T
-    cMw[:3, 3] = -R.T @ t
-    return (_GL_M_C @ cMw).T.reshape(-1).tolist()
+    return _gl_view(np.ascontiguousarray(wMc, dtype=np.float64)).tolist()
+
+
+@njit(cache=True)
+def _gl_view(wMc: np.ndarray) -> np.ndarray:
+    """Column-major ``diag(1, -1, -1, 1) inverse(wMc)``: the OpenGL camera looks along -z with y up."""
+    out = np.empty(16)
+    for j in range(3):  # column j of the rotation part: row j of R^T, rows 1 and 2 negated
+        out[4 * j + 0] = wMc[j, 0]
+        out[4 * j + 1] = -wMc[j, 1]
+        out[4 * j + 2] = -wMc[j, 2]
+        out[4 * j + 3] = 0.0
+    for i in range(3):
+        ti = -(wMc[0, i] * wMc[0, 3] + wMc[1, i] * wMc[1, 3] + wMc[2, i] * wMc[2, 3])
+        out[12 + i] = ti if i == 0 else -ti
+    out[15] = 1.0
+    return out
 
 
 @dataclass(frozen=True)

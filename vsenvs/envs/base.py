@@ -214,8 +214,7 @@ class VisualServoEnv(gym.Env):
         Returns the twist actually applied and the measurement. Environments whose sensors run faster than the
         control period (the IMU of VisualInertialCalib) override this.
         """
-        result = self.robot.apply_camera_twist(twist, self.dt)
-        applied = np.asarray(result.applied, dtype=np.float64)
+        applied = self.robot._apply(twist, self.dt).applied  # the twist comes from _twist_of: checked
         meas = self._measure()
         if meas.visible:
             self._update_observer(meas, applied)
@@ -285,7 +284,7 @@ class VisualServoEnv(gym.Env):
             raise ValueError(f"action must be a numeric array of shape (6,), got {type(action).__name__}") from exc
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,) (a camera twist (v, w) in [-1, 1]), got shape {a.shape}")
-        if not np.isfinite(a).all():
+        if not math.isfinite(a @ a) and not np.isfinite(a).all():  # a . a overflows only for |a_i| > 1e154
             raise ValueError(f"action must be finite, got {a.tolist()}")
         return np.minimum(np.maximum(a, -1.0), 1.0)
 

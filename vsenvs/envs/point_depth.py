@@ -11,6 +11,7 @@ from vsenvs._checks import as_array, check_choice
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, project_world_points
+from vsenvs.estimators.active_sfm import ActiveSfMObserver
 
 __all__ = ["PointDepthEnv", "draw_initial_factor"]
 
@@ -25,18 +26,25 @@ def draw_initial_factor(rng: np.random.Generator, size: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _depth_errors(chi_hat: np.ndarray, cP: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float]:
-    """``(mean_k |chi_hat_k - chi_k| / chi_k, chi (N,), Z_hat (N,), mean_k clip(Z_hat_k, 0.05, 10))`` with
-    chi = 1/Z of the camera-frame points cP (N, 3) and Z_hat = 1/chi_hat (inf where chi_hat <= 1e-6 1/m)."""
+def _depth_errors(chi_hat: np.ndarray, cP: np.ndarray, s: np.ndarray, v: np.ndarray
+                  ) -> tuple[float, np.ndarray, np.ndarray, float, float]:
+    """The estimation quantities of a step, with chi = 1/Z of the camera-frame points cP (N, 3) and
+    Z_hat = 1/chi_hat (inf where chi_hat <= 1e-6 1/m):
+    ``(mean_k |chi_hat_k - chi_k| / chi_k, chi (N,), Z_hat (N,), mean_k clip(Z_hat_k, 0.05, 10), sigma_min)``,
+    sigma_min being the observability ``min_k |(x_k vz - vx, y_k vz - vy)|^2`` at the measured points s (2N,) for
+    the linear velocity v (3,) (MATH.md section 3)."""
     n = chi_hat.shape[0]
     chi, z_hat = np.empty(n), np.empty(n)
     total = centroid = 0.0
+    sigma = np.inf
     for k in range(n):
         chi[k] = 1.0 / cP[k, 2]
         total += abs((chi_hat[k] - chi[k]) / chi[k])
         z_hat[k] = 1.0 / chi_hat[k] if chi_hat[k] > 1e-6 else np.inf
         centroid += min(max(z_hat[k], 0.05), 10.0)
-    return total / n, chi, z_hat, centroid / n
+        r0, r1 = s[2 * k] * v[2] - v[0], s[2 * k + 1] * v[2] - v[1]
+        sigma = min(sigma, r0 * r0 + r1 * r1)
+    return total / n, chi, z_hat, centroid / n, sigma
 
 
 class PointDepthEnv(VisualServoEnv):
@@ -165,16 +173,22 @@ class PointDepthEnv(VisualServoEnv):
     def _draw_initial_chi(self, chi: np.ndarray) -> np.ndarray:
         return chi * draw_initial_factor(self.np_random, self.n_points)
 
+    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
+        if isinstance(self.observer, ActiveSfMObserver):  # the measurement and the twist are the env's own
+            self.observer._update(meas.s.reshape(self.n_points, 2), twist, self.dt)
+        else:
+            self.observer.update(meas.s, twist, self.dt)
+
     def _chi_hat(self) -> np.ndarray:
         return observers.point_chi(self.observer)
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         chi_hat = self._chi_hat()
         # the depth estimates of this step are kept for the observation and the info
-        err, chi, self._z_hat, self._centroid_depth = _depth_errors(chi_hat, self._cP)
         meas = self._meas
-        sigma = self.structure_model._sigma_min(meas.s.reshape(-1, 2), self._last_twist[:3]) if meas.visible else 0.0
-        return err, chi_hat, chi, sigma
+        err, chi, self._z_hat, self._centroid_depth, sigma = _depth_errors(chi_hat, self._cP, meas.s,
+                                                                           self._last_twist)
+        return err, chi_hat, chi, sigma if meas.visible else 0.0
 
     def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
         """(sigma_min, d sigma_min / d v (3,)) of the observer model at the current measured points, for a linear

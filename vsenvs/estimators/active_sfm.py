@@ -191,10 +191,13 @@ class ActiveSfMObserver:
             velocity: (6,) camera twist (v in m/s, w in rad/s), camera frame, applied during the interval.
             dt: interval length in seconds (> 0).
         """
-        chi = self._require_chi()
+        self._require_chi()
         s1 = self.model.check_measurement(measurement, "measurement")
-        u = as_array("velocity", velocity, (6,))
-        dt = check_positive("dt", dt)
+        return self._update(s1, as_array("velocity", velocity, (6,)), check_positive("dt", dt))
+
+    def _update(self, s1: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """:meth:`update` with checked arguments: s1 in the model's measurement layout, u (6,), dt > 0."""
+        chi = self._chi
         if self._s_prev is None or self._s_hat is None:
             self._s_prev = s1.copy()
             self._s_hat = self.model._feature(s1)
@@ -203,16 +206,11 @@ class ActiveSfMObserver:
             return chi.copy()
         s0 = self._s_prev
         if self._H_fixed is None and self.model.has_batched_update:
-            n_pts = s0.shape[0]
-            s_hat, chi, steps, sig = self.model._batched_update(
-                np.ascontiguousarray(s0).reshape(1, n_pts, 2), np.ascontiguousarray(s1).reshape(1, n_pts, 2),
-                u.reshape(1, 6), self._s_hat.reshape(1, -1), chi.reshape(1, -1), dt,
-                (self.alpha, self.damping, self.d2, self.d1_min), self.max_step, self.max_substeps, _RATE_STEP)
-            self._s_hat, self._chi = s_hat[0], chi[0]
+            self.substeps, self._sigma_min = self.model._update_in_place(
+                s0, s1, u, self._s_hat, chi, dt, (self.alpha, self.damping, self.d2, self.d1_min), self.max_step,
+                self.max_substeps, _RATE_STEP)
             self._s_prev = s1.copy()
-            self._sigma_min = float(sig[0])
-            self.substeps = int(steps[0])
-            return self._chi.copy()
+            return chi.copy()
         fast = max(self._fast_rate(s0, u, chi), self._fast_rate(s1, u, chi))
         n = max(math.ceil(dt * fast / _RATE_STEP), math.ceil(dt / self.max_step), 1)
         n = min(n, self.max_substeps)

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["points_rhs", "points_update", "points_sigma_min"]
+__all__ = ["points_rhs", "points_update", "points_update_one", "points_sigma_min"]
 
 _TINY2 = 1e-24  # |r_k|^2 below this: the point is not excited and its block is d2 I
 
@@ -88,58 +88,72 @@ def _fast_rate(s: np.ndarray, u: np.ndarray, chi: np.ndarray, sqrt_alpha: float,
 
 
 @njit(cache=True)
-def points_update(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
-                  alpha: float, damping: float, d2: float, d1_min: float, dt: float, max_step: float,
-                  max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One observer update of B observers of N points each over dt seconds.
+def points_update_one(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
+                      alpha: float, damping: float, d2: float, d1_min: float, dt: float, max_step: float,
+                      max_substeps: int, rate_step: float) -> tuple[int, float]:
+    """One observer update of N points over dt seconds, in place.
 
     Args:
-        s0, s1: (B, N, 2) measurements at the start and the end of the interval (normalized coordinates).
-        u: (B, 6) twist of each observer's camera (m/s, rad/s), camera frame.
-        s_hat: (B, 2N) and chi: (B, N): the observer states at the start.
+        s0, s1: (N, 2) measurements at the start and the end of the interval (normalized coordinates).
+        u: (6,) twist of the camera (m/s, rad/s), camera frame.
+        s_hat: (2N,) and chi: (N,): the observer state, overwritten with the state at the end of the interval
+            (left unchanged when it would become non-finite: FloatingPointError).
         rate_step: sub-steps are chosen so that ``rate * h <= rate_step`` for the fastest mode, and ``h <= max_step``.
 
     Returns:
-        ``(s_hat (B, 2N), chi (B, N), substeps (B,), sigma_min (B,))`` at the end of the interval, sigma_min
-        being ``min_k |r_k|^2`` at s1.
+        ``(substeps, sigma_min)``, sigma_min being ``min_k |r_k|^2`` at s1.
     """
-    B, N = s0.shape[0], s0.shape[1]
+    N = s0.shape[0]
+    sqrt_alpha = math.sqrt(alpha)
+    fast = max(_fast_rate(s0, u, chi, sqrt_alpha, damping, d2, d1_min),
+               _fast_rate(s1, u, chi, sqrt_alpha, damping, d2, d1_min))
+    n = max(math.ceil(dt * fast / rate_step), math.ceil(dt / max_step), 1)
+    n = min(n, max_substeps)
+    h = dt / n
+    new_s, new_c = np.empty(2 * N), np.empty(N)
+    for k in range(N):
+        x0, y0 = s0[k, 0], s0[k, 1]
+        dx, dy = s1[k, 0] - x0, s1[k, 1] - y0
+        a0, a1, c = s_hat[2 * k], s_hat[2 * k + 1], chi[k]
+        for i in range(n):
+            t0 = i / n
+            tm = t0 + 0.5 / n
+            t1 = t0 + 1.0 / n
+            xa, ya = x0 + t0 * dx, y0 + t0 * dy
+            xm, ym = x0 + tm * dx, y0 + tm * dy
+            xb, yb = x0 + t1 * dx, y0 + t1 * dy
+            p1, q1, c1 = _rhs_point(xa, ya, a0, a1, c, u, alpha, damping, d2, d1_min)
+            p2, q2, c2 = _rhs_point(xm, ym, a0 + 0.5 * h * p1, a1 + 0.5 * h * q1, c + 0.5 * h * c1, u,
+                                    alpha, damping, d2, d1_min)
+            p3, q3, c3 = _rhs_point(xm, ym, a0 + 0.5 * h * p2, a1 + 0.5 * h * q2, c + 0.5 * h * c2, u,
+                                    alpha, damping, d2, d1_min)
+            p4, q4, c4 = _rhs_point(xb, yb, a0 + h * p3, a1 + h * q3, c + h * c3, u, alpha, damping, d2, d1_min)
+            a0 = a0 + (h / 6.0) * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+            a1 = a1 + (h / 6.0) * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+            c = c + (h / 6.0) * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+        if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(c)):
+            raise FloatingPointError("observer state became non-finite; reduce alpha or the velocity")
+        new_s[2 * k], new_s[2 * k + 1], new_c[k] = a0, a1, c
+    s_hat[:] = new_s
+    chi[:] = new_c
+    return n, points_sigma_min(s1, u)
+
+
+@njit(cache=True)
+def points_update(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
+                  alpha: float, damping: float, d2: float, d1_min: float, dt: float, max_step: float,
+                  max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`points_update_one` of B observers: s0, s1 (B, N, 2), u (B, 6), s_hat (B, 2N), chi (B, N).
+
+    Returns:
+        ``(s_hat (B, 2N), chi (B, N), substeps (B,), sigma_min (B,))`` at the end of the interval (new arrays).
+    """
+    B = s0.shape[0]
     out_s = s_hat.copy()
     out_c = chi.copy()
     steps = np.empty(B, dtype=np.int64)
     sig_min = np.empty(B)
-    sqrt_alpha = math.sqrt(alpha)
     for b in range(B):
-        ub = u[b]
-        fast = max(_fast_rate(s0[b], ub, chi[b], sqrt_alpha, damping, d2, d1_min),
-                   _fast_rate(s1[b], ub, chi[b], sqrt_alpha, damping, d2, d1_min))
-        n = max(math.ceil(dt * fast / rate_step), math.ceil(dt / max_step), 1)
-        n = min(n, max_substeps)
-        steps[b] = n
-        h = dt / n
-        for k in range(N):
-            x0, y0 = s0[b, k, 0], s0[b, k, 1]
-            dx, dy = s1[b, k, 0] - x0, s1[b, k, 1] - y0
-            a0, a1, c = out_s[b, 2 * k], out_s[b, 2 * k + 1], out_c[b, k]
-            for i in range(n):
-                t0 = i / n
-                tm = t0 + 0.5 / n
-                t1 = t0 + 1.0 / n
-                xa, ya = x0 + t0 * dx, y0 + t0 * dy
-                xm, ym = x0 + tm * dx, y0 + tm * dy
-                xb, yb = x0 + t1 * dx, y0 + t1 * dy
-                p1, q1, c1 = _rhs_point(xa, ya, a0, a1, c, ub, alpha, damping, d2, d1_min)
-                p2, q2, c2 = _rhs_point(xm, ym, a0 + 0.5 * h * p1, a1 + 0.5 * h * q1, c + 0.5 * h * c1, ub,
-                                        alpha, damping, d2, d1_min)
-                p3, q3, c3 = _rhs_point(xm, ym, a0 + 0.5 * h * p2, a1 + 0.5 * h * q2, c + 0.5 * h * c2, ub,
-                                        alpha, damping, d2, d1_min)
-                p4, q4, c4 = _rhs_point(xb, yb, a0 + h * p3, a1 + h * q3, c + h * c3, ub, alpha, damping, d2,
-                                        d1_min)
-                a0 = a0 + (h / 6.0) * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
-                a1 = a1 + (h / 6.0) * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
-                c = c + (h / 6.0) * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-            if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(c)):
-                raise FloatingPointError("observer state became non-finite; reduce alpha or the velocity")
-            out_s[b, 2 * k], out_s[b, 2 * k + 1], out_c[b, k] = a0, a1, c
-        sig_min[b] = points_sigma_min(s1[b], ub)
+        steps[b], sig_min[b] = points_update_one(s0[b], s1[b], u[b], out_s[b], out_c[b], alpha, damping, d2,
+                                                 d1_min, dt, max_step, max_substeps, rate_step)
     return out_s, out_c, steps, sig_min

@@ -44,7 +44,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.estimators._moments import MOMENT_KINDS, centred_moments, moment_feature_dynamics
-from vsenvs.estimators.point_kernels import points_rhs, points_sigma_min, points_update
+from vsenvs.estimators.point_kernels import points_rhs, points_sigma_min, points_update, points_update_one
 
 __all__ = [
     "SfMModel",
@@ -429,6 +429,16 @@ class PerspectivePointsModel(SfMModel):
         return points_rhs(np.ascontiguousarray(s, dtype=np.float64), twists,
                           np.ascontiguousarray(s_hat, dtype=np.float64).reshape(-1),
                           np.ascontiguousarray(chi, dtype=np.float64), alpha, damping, d2, d1_min)
+
+    def _update_in_place(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
+                         dt: float, gains: tuple[float, float, float, float], max_step: float, max_substeps: int,
+                         rate_step: float) -> tuple[int, float]:
+        """The whole observer update with the assigned gain for one observer, overwriting s_hat (2N,) and chi (N,)
+        (compiled: :func:`~vsenvs.estimators.point_kernels.points_update_one`). s0, s1: (N, 2); u: (6,).
+        Returns ``(substeps, sigma_min)``."""
+        alpha, damping, d2, d1_min = gains
+        return points_update_one(s0, s1, u, s_hat, chi, alpha, damping, d2, d1_min, dt, max_step, max_substeps,
+                                 rate_step)
 
     def _batched_update(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
                         dt: float, gains: tuple[float, float, float, float], max_step: float, max_substeps: int,

@@ -181,7 +181,10 @@ class FreeCamera:
 
     def apply_camera_twist(self, u: np.ndarray, dt: float) -> TwistResult:
         """Move with the constant twist ``u`` (camera frame) for ``dt`` s exactly; applied == u, ratio 1."""
-        u, dt = _check_twist(u, dt)
+        return self._apply(*_check_twist(u, dt))
+
+    def _apply(self, u: np.ndarray, dt: float) -> TwistResult:
+        """:meth:`apply_camera_twist` of a checked twist u (6,) float64 and dt > 0."""
         self._wMc = rr.integrate_twists(self._wMc.reshape(1, 4, 4), u.reshape(1, 6), dt)[0]
         self._qdot = u.copy()
         return TwistResult(applied=u.copy(), ratio=1.0, limited=False)
@@ -357,7 +360,10 @@ class PandaRobot:
 
     def apply_camera_twist(self, u: np.ndarray, dt: float) -> TwistResult:
         """Move the camera with twist ``u`` (6,) (camera frame, (v, w), m/s and rad/s) for ``dt`` seconds."""
-        u, dt = _check_twist(u, dt)
+        return self._apply(*_check_twist(u, dt))
+
+    def _apply(self, u: np.ndarray, dt: float) -> TwistResult:
+        """:meth:`apply_camera_twist` of a checked twist u (6,) float64 and dt > 0."""
         q0, M0 = self._q, self._wMc
         if self.control_mode == "kinematic":
             kin = self._kinematics

@@ -1,0 +1,44 @@
+"""``vsenvs speed`` end to end on a tiny budget: every configuration, reference and bare operation is measured, the
+JSON holds per-round rates and per-call medians, and the ratios are computed from them."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agents.cli import main as cli_main
+
+
+def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
+    out = tmp_path / "speed.json"
+    assert cli_main(["speed", "--env-ids", "vsenvs/PointDepth-v0", "--robots", "free", "--obs-modes", "features",
+                     "rgb", "--steps", "20", "--repeats", "2", "--num-envs", "4", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    results = report["results"]
+    env_rgb = results["vsenvs/PointDepth-v0 robot=free obs_mode=rgb"]
+    bare = results["render 84x84, 4 markers alone"]
+    for row in (env_rgb, bare, results["Pendulum-v1"]):
+        assert len(row["rates"]) == 2 and row["median"] > 0 and len(row["call_us"]) == 2
+    ratios = report["ratios"]
+    key = "vsenvs/PointDepth-v0 robot=free obs_mode=rgb"
+    assert ratios[f"step / bare render, median per call: {key}"] == pytest.approx(
+        env_rgb["call_us_median"] / bare["call_us_median"])
+    assert ratios[f"step / bare render, throughput: {key}"] == pytest.approx(bare["median"] / env_rgb["median"])
+    assert ratios["vsenvs/PointDepth-v0 make_vec num_envs=4 robot=free / SyncVectorEnv"] > 0
+    table = capsys.readouterr().out
+    assert "| vsenvs/PointDepth-v0 robot=free obs_mode=features |" in table and "Machine: " in table
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--env-ids", "vsenvs/Nope-v0"], "env_ids must be among vsenvs/PointDepth-v0"),
+    (["--robots", "ur5"], "robots must be among panda, free"),
+    (["--vector-envs", "vsenvs/SphereRadius-v0"], "vector_envs must be among"),
+    (["--steps", "0"], "steps must be a positive integer"),
+])
+def test_speed_rejects_bad_arguments_before_measuring(tmp_path, capsys, args, match):
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["speed", *args, "--repeats", "1", "--json", str(tmp_path / "x.json")])
+    assert exc.value.code == 2
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
