@@ -13,16 +13,16 @@ from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, project_points
 from vsenvs.estimators.attitude import VisualInertialEstimate, VisualInertialObserver
 from vsenvs.geometry import (
-    exp_se3,
     exp_so3,
     homogeneous,
     inverse,
-    log_se3,
     rotation_about,
     rotation_error_deg,
     theta_u,
 )
-from vsenvs.sim import DEFAULT_BPC, Imu, body_motion
+from vsenvs.sim import DEFAULT_BPC, Imu
+from vsenvs.sim.imu import _body_motion
+from vsenvs.sim.resolved_rate import rigid_between, se3_exp, se3_log
 
 __all__ = ["VisualInertialCalibEnv", "TARGET_POINTS"]
 
@@ -199,13 +199,13 @@ class VisualInertialCalibEnv(VisualServoEnv):
         every IMU sample and the camera frame at the last one. Returns the mean applied twist and the frame."""
         n = self.imu_substeps
         h = self.dt / n
-        bMc = self.imu.bMc
+        cMb = inverse(self.imu.bMc)
         applied = np.zeros(6)
         readings = np.zeros(6)
         for j in range(n):
             u_mid = self._u_prev + (u_new - self._u_prev) * ((j + 0.5) / n)
             wMc0 = self.robot.camera_pose()
-            result = self.robot.apply_camera_twist(u_mid, h)
+            result = self.robot._apply(u_mid, h)  # u_mid is a mean of checked twists
             applied += result.applied / n
             # The true motion: the realised twist is constant within a sub-step, so the velocity change from the
             # previous sub-step is the sample's (mean) acceleration; the IMU is sampled at the middle of the
@@ -215,13 +215,13 @@ class VisualInertialCalibEnv(VisualServoEnv):
             self._applied_prev = result.applied
             wMc1 = self.robot.camera_pose()
             wMc_mid = _midpose(wMc0, wMc1)
-            reading = self.imu.measure(*body_motion(wMc_mid, result.applied, u_dot, bMc))
+            reading = self.imu._measure(*_body_motion(wMc_mid, result.applied, u_dot, cMb))
             readings += np.concatenate([reading.gyro, reading.accel]) / n
             if j < n - 1:
-                self.observer.update(None, reading, h)
+                self.observer._update(None, reading.gyro, reading.accel, h)
             else:
                 meas = self._measure()
-                self.observer.update(self._pose_meas if meas.visible else None, reading, h)
+                self.observer._update(self._pose_meas if meas.visible else None, reading.gyro, reading.accel, h)
         self._u_prev = u_new
         self._imu_mean = readings
         return applied, meas
@@ -280,4 +280,4 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
 def _midpose(wMc0: np.ndarray, wMc1: np.ndarray) -> np.ndarray:
     """Pose half-way along the constant-twist motion from ``wMc0`` to ``wMc1``."""
-    return wMc0 @ exp_se3(0.5 * log_se3(inverse(wMc0) @ wMc1))
+    return wMc0 @ se3_exp(0.5 * se3_log(rigid_between(wMc0, wMc1)))

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
+from vsenvs.estimators.vi_kernels import vi_update
 from vsenvs.geometry import check_pose, check_rotation
 
 __all__ = [
@@ -45,6 +46,7 @@ SEED003_GAINS = {"k1": 3.33, "k2": 1.0, "k3": 1.0, "k4": 7.85, "k5": 15.14, "k6"
 """Gains of the seed-003 experiment (k3 is the scale k3_bar of the variable gain)."""
 
 _GRAVITY = (0.0, 0.0, -9.81)
+_NO_FRAME = np.eye(4)
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
 
@@ -212,8 +214,10 @@ class ExcitationFilter:
 
     def update(self, gyro: object, dt: float) -> float:
         """Predict over ``dt`` and correct with the gyro reading (3,) rad/s; returns ``delta``."""
-        z = as_array("gyro", gyro, (3,))
-        dt = _check_dt(dt)
+        return self._update(as_array("gyro", gyro, (3,)), _check_dt(dt))
+
+    def _update(self, z: np.ndarray, dt: float) -> float:
+        """:meth:`update` of a checked gyro reading z (3,) and dt > 0."""
         if self._X is None:
             self._X = np.zeros((3, 3))
             self._X[0] = z
@@ -359,8 +363,9 @@ class VisualInertialObserver:
         self._p = as_array("initial_estimate.position", est.position, (3,)).copy()
         self._v = as_array("initial_estimate.velocity", est.velocity, (3,)).copy()
         self._ba = as_array("initial_estimate.accel_bias", est.accel_bias, (3,)).copy()
-        self._RC_meas: np.ndarray | None = None
-        self._pC_meas: np.ndarray | None = None
+        self._RC_meas = np.eye(3)  # the last camera pose measurement, propagated (valid when _has_meas)
+        self._pC_meas = np.zeros(3)
+        self._has_meas = False
         self.excitation.reset()
         self.k3_current = 0.0 if self.variable_k3 else self.k3
         return self.estimate
@@ -388,47 +393,19 @@ class VisualInertialObserver:
         """One IMU sample (and possibly a camera frame): predict, take the frame if any, correct."""
         wMc = None if measurement is None else check_pose("measurement", measurement)
         gyro, accel = self._imu(velocity)
-        dt = _check_dt(dt)
+        self._update(wMc, gyro, accel, _check_dt(dt))
+        return self.estimate
 
-        delta = self.excitation.update(gyro, dt)
+    def _update(self, wMc: np.ndarray | None, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
+        """:meth:`update` of checked arguments: wMc (4, 4) or None, gyro (3,) rad/s, accel (3,) m/s^2, dt > 0."""
+        delta = self.excitation._update(gyro, dt)
         k3 = k3_gain(delta, self.k3, self.k3_slope, self.k3_threshold) if self.variable_k3 else self.k3
         self.k3_current = k3
 
-        RB, RBC, p, v, bw, ba = self._RB, self._RBC, self._p, self._v, self._bw, self._ba
-        bpc = self.camera_position
-        w = gyro - bw
-        # (1) prediction with the IMU.
-        E_half = _exp(0.5 * dt * w)
-        E = E_half @ E_half
-        a_w = (RB @ E_half) @ (accel - ba) + self.gravity
-        cam_before = p + RB @ bpc
-        p = p + v * dt + (0.5 * dt * dt) * a_w
-        v = v + a_w * dt
-        RB = _reorthonormalise(RB @ E)
-        # (2) predicted or new camera measurement.
-        if self._RC_meas is not None:
-            self._RC_meas = _reorthonormalise(self._RC_meas @ (RBC.T @ E @ RBC))
-            self._pC_meas = self._pC_meas + (p + RB @ bpc - cam_before)
-        if wMc is not None:
-            self._RC_meas = wMc[:3, :3].copy()
-            self._pC_meas = wMc[:3, 3].copy()
-        # (3) innovations.
-        if self._RC_meas is not None:
-            RC_err = self._RC_meas @ (RB @ RBC).T
-            Pa = 0.5 * (RC_err - RC_err.T)
-            c = np.array([Pa[2, 1], Pa[0, 2], Pa[1, 0]])
-            RBt_c = RB.T @ c
-            alpha_C = k3 * (RBC.T @ (RB.T @ Pa @ RB) @ w)
-            alpha_R = self.k1 * RBt_c - RBC @ alpha_C
-            alpha_w = -self.k2 * RBt_c
-            p_err = self._pC_meas - RB @ bpc - p
-            pb_err = RB.T @ p_err
-            alpha_a = -self.k6 * (pb_err + _cross(w, pb_err) / self.k4)
-            RB = RB @ _exp(alpha_R * dt)
-            RBC = _reorthonormalise(RBC @ _exp(alpha_C * dt))
-            bw = bw + alpha_w * dt
-            p = p + (self.k4 * dt) * p_err
-            v = v + (self.k5 * dt) * p_err
-            ba = ba + alpha_a * dt
-        self._RB, self._RBC, self._p, self._v, self._bw, self._ba = RB, RBC, p, v, bw, ba
-        return self.estimate
+        # Prediction, propagation of the last camera pose and correction, in place (compiled: the formulas of
+        # the class docstring, step by step in vsenvs.estimators.vi_kernels.vi_update).
+        has_frame = wMc is not None
+        self._has_meas = vi_update(self._RB, self._RBC, self._p, self._v, self._bw, self._ba, self._RC_meas,
+                                   self._pC_meas, self._has_meas, wMc if has_frame else _NO_FRAME, has_frame,
+                                   gyro, accel, dt, self.k1, self.k2, k3, self.k4, self.k5, self.k6,
+                                   self.camera_position, self.gravity)

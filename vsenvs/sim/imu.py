@@ -67,13 +67,21 @@ def body_motion(wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray,
     wMc = check_pose("wMc", wMc)
     u = as_array("u", u, (6,))
     u_dot = as_array("u_dot", u_dot, (6,))
-    cMb = inverse(check_pose("bMc", bMc))
+    return _body_motion(wMc, u, u_dot, inverse(check_pose("bMc", bMc)))
+
+
+def _body_motion(wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray,
+                 cMb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`body_motion` of checked arguments, with ``cMb = bMc^-1``."""
     wRc, cRb, cPb = wMc[:3, :3], cMb[:3, :3], cMb[:3, 3]
     v, w, v_dot, w_dot = u[:3], u[3:], u_dot[:3], u_dot[3:]
-    wRb = wRc @ cRb
-    omega_b = cRb.T @ w
-    a_c = v_dot + np.cross(w_dot, cPb) + np.cross(w, v + np.cross(w, cPb))
-    return wRb, omega_b, wRc @ a_c
+    a_c = v_dot + _cross(w_dot, cPb) + _cross(w, v + _cross(w, cPb))
+    return wRc @ cRb, cRb.T @ w, wRc @ a_c
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two (3,) vectors (``np.cross`` costs ten times more on 3-vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 class Imu:
@@ -149,9 +157,11 @@ class Imu:
         """One sample for the body orientation ``wRb``, angular velocity ``omega_b`` (rad/s, body frame) and world
         acceleration ``a_w`` (m/s^2) of the IMU origin. Noise is drawn even when its std is 0, so the random
         stream does not depend on the noise settings."""
-        wRb = check_rotation("wRb", wRb)
-        omega_b = as_array("omega_b", omega_b, (3,))
-        a_w = as_array("a_w", a_w, (3,))
+        return self._measure(check_rotation("wRb", wRb), as_array("omega_b", omega_b, (3,)),
+                             as_array("a_w", a_w, (3,)))
+
+    def _measure(self, wRb: np.ndarray, omega_b: np.ndarray, a_w: np.ndarray) -> ImuReading:
+        """:meth:`measure` of checked arguments."""
         n = self._rng.standard_normal(6)
         gyro = omega_b + self._bg + self.gyro_noise_std * n[:3]
         accel = wRb.T @ (a_w - GRAVITY) + self._ba + self.accel_noise_std * n[3:]
