@@ -11,6 +11,10 @@ Step order (every environment):
    detection in the rendered image);
 4. the observer is updated with the measured features and the applied twist (skipped when the target is not visible);
 5. the reward terms, the termination and the observation are computed from the new state.
+
+The step checks the action once; the robot and the observers are then driven through their unchecked cores
+(``robot._apply``, ``observer._update``), and the per-point arithmetic of the point environments runs in small
+compiled kernels, so that a features step on the Panda makes no PyBullet call (tests/envs/test_step_path.py).
 """
 
 from __future__ import annotations

@@ -24,6 +24,10 @@ dt = 0.02-0.05 s with large gains. The cost grows with ``sqrt(alpha) sigma_max``
 about a second makes the fast modes 15-50 times faster, and the update takes tens of sub-steps.
 
 The first update after a ``reset`` without a measurement only initialises ``s_hat`` to the measured feature.
+
+For the points models with the assigned gain the whole update (sub-step count, interpolation, RK4 of the
+block-diagonal closed form) is one compiled kernel (:mod:`vsenvs.estimators.point_kernels`, a few microseconds),
+tested equal to the generic path (full H from the SVD of Omega) to 1e-10.
 """
 
 from __future__ import annotations

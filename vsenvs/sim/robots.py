@@ -10,11 +10,13 @@ image x towards -y_w and image up towards +x_w, i.e. away from the robot).
 
 One step of :meth:`PandaRobot.apply_camera_twist`:
 
-1. ``J = cVe eJe`` (6 x 7) at the current joints, from ``p.calculateJacobian`` mapped to the camera frame.
-2. Damped least squares ``dq = sum_i s_i / (s_i^2 + lambda^2) v_i u_i^T (u dt)`` from the SVD of J, with
-   ``lambda^2 = damping^2 (1 - m / m0)^2`` when the manipulability ``m = sqrt(det(J J^T))`` is below
+1. ``J = cVe eJe`` (6 x 7) at the current joints: in kinematic mode from the double-precision kinematics of
+   :mod:`vsenvs.sim.panda_kinematics`, in dynamic mode from ``p.calculateJacobian`` mapped to the camera frame.
+2. Damped least squares ``dq = sum_i s_i / (s_i^2 + lambda^2) v_i u_i^T (u dt) = J^T (J J^T + lambda^2 I)^-1 u dt``,
+   with ``lambda^2 = damping^2 (1 - m / m0)^2`` when the manipulability ``m = sqrt(det(J J^T))`` is below
    ``m0 = manipulability_threshold`` and 0 otherwise (Nakamura & Hanafusa 1986): no damping in the workspace,
-   growing damping near singularities.
+   growing damping near singularities. It is solved by a Cholesky factor of ``J J^T + lambda^2 I`` (which also
+   gives m), or, for a rank-deficient J without damping, by a Jacobi SVD dropping singular values below 1e-9.
 3. Joint position limits by clamping: a joint whose step would leave its range is clamped at the limit (it moves
    only up to it) and the remaining twist is re-solved on the other joints (repeated until no joint leaves its
    range). A joint sitting at a limit and pushed further therefore stays there while the redundant arm carries
@@ -28,9 +30,10 @@ One step of :meth:`PandaRobot.apply_camera_twist`:
    ``dq_c = DLS(J) log(wMc(q)^-1 wMc_target)`` with the same Jacobian, damping and clamped joints, each followed
    by a clip to the joint range. Measured worst relative twist error over random twists with |v| = 0.2 m/s,
    |w| = 0.5 rad/s, dt = 0.05 s from home: 2.4e-2 with Euler alone, 8.9e-4 after one correction, 5.1e-5 after
-   two (the default ``corrector_iterations``), 4.4e-6 after three; each correction costs about 0.06 ms. Joints
-   are set exactly with ``resetJointState``; no physics step is taken. PyBullet's link poses are single
-   precision, so poses (and ``applied``) carry about 3e-8 m / rad of round-off.
+   two (the default ``corrector_iterations``), 4.4e-6 after three. No PyBullet call is made: the whole step
+   (plan, corrections, forward kinematics, Jacobian) is one compiled kernel
+   (:func:`vsenvs.sim.resolved_rate.kinematic_step`, about 9 us on 2 cores; PyBullet's copy of the arm is only
+   put in place before an external render).
    Dynamic mode: velocity motors (``VELOCITY_CONTROL``, the URDF effort limits as maximal forces), gravity on,
    ``ceil(240 dt)`` equal physics sub-steps of at most 1/240 s per call; before each sub-step the motor targets
    are recomputed from a fresh Jacobian so that the camera follows the constant-twist path of the planned twist
