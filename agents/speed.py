@@ -10,7 +10,10 @@ and an eye-in-hand render of four point markers alone at the observation size (a
 
 Two statistics per row: calls per second over a batch (steps per second for an environment, resets included; the
 calls of a bare operation), and the median duration of one call (for an environment, of one ``step``, resets
-excluded). The cost of an env step with pixels over the bare render is reported both ways.
+excluded). For the cost of an env step with pixels over the bare render, each ``rgb`` step is followed by one bare
+render of four markers at the same size, timed on its own (the machine's speed drifts by up to 2x within a minute
+on a shared host: only measurements taken call after call compare); the ratio is reported both ways, per call
+(medians) and per second of throughput (means, resets included), as the median over rounds.
 """
 
 from __future__ import annotations
@@ -57,44 +60,66 @@ class SpeedConfig:
     """copies in the vector-env comparison"""
 
 
-def _env_runner(env_id: str, steps: int, seed: int, **kwargs: Any) -> Callable[[], tuple[float, float]]:
+def _env_runner(env_id: str, steps: int, seed: int, paired_render: bool = False,
+                **kwargs: Any) -> Callable[[], dict[str, float]]:
+    """Steps per second over ``steps`` random steps (resets included) and the median step (resets excluded).
+
+    With ``paired_render``, each step is followed by one bare render of four markers at the env's observation size
+    (:func:`vsenvs.sim.bench.bare_render_scene`), timed on its own: the two costs are then measured side by side,
+    call after call, so that a machine slowing down for a while slows both alike.
+    """
     env = gym.make(env_id, **kwargs)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
+    bare = None
+    if paired_render:
+        from vsenvs.sim.bench import bare_render_scene
 
-    def run() -> tuple[float, float]:
-        durations = np.empty(steps)
-        t0 = time.perf_counter()
+        sim, bare = bare_render_scene(env.unwrapped.obs_camera)
+        bare()  # builds the markers
+
+    def run() -> dict[str, float]:
+        durations, renders = np.empty(steps), np.empty(steps)
+        busy = 0.0
         for i, a in enumerate(actions):
             t = time.perf_counter()
             _, _, terminated, truncated, _ = env.step(a)
             durations[i] = time.perf_counter() - t
             if terminated or truncated:
                 env.reset()
-        return steps / (time.perf_counter() - t0), float(np.median(durations))
+            busy += time.perf_counter() - t
+            if bare is not None:
+                t = time.perf_counter()
+                bare()
+                renders[i] = time.perf_counter() - t
+        out = {"rate": steps / busy, "call": float(np.median(durations))}
+        if bare is not None:
+            out["render_call"] = float(np.median(renders))
+            out["render_mean"] = float(np.mean(renders))
+        return out
 
     run()  # warm-up (caches, first reset)
     return run
 
 
-def _vector_runner(make: Callable[[], Any], steps: int, seed: int) -> Callable[[], tuple[float, float | None]]:
+def _vector_runner(make: Callable[[], Any], steps: int, seed: int) -> Callable[[], dict[str, float]]:
     venv = make()
     venv.reset(seed=seed)
     venv.action_space.seed(seed)
     actions = [venv.action_space.sample() for _ in range(steps)]
 
-    def run() -> tuple[float, float | None]:
+    def run() -> dict[str, float]:
         t0 = time.perf_counter()
         for a in actions:
             venv.step(a)
-        return steps * venv.num_envs / (time.perf_counter() - t0), None
+        return {"rate": steps * venv.num_envs / (time.perf_counter() - t0)}
 
     run()
     return run
 
 
-def _primitive_runner(name: str) -> Callable[[], tuple[float, float]]:
+def _primitive_runner(name: str) -> Callable[[], dict[str, float]]:
     from vsenvs.camera import PinholeCamera
     from vsenvs.sim import bench
 
@@ -102,10 +127,10 @@ def _primitive_runner(name: str) -> Callable[[], tuple[float, float]]:
     fn = {"pybullet stepSimulation (Panda)": lambda: bench.time_step_simulation(200),
           "pybullet calculateJacobian (Panda)": lambda: bench.time_pybullet_jacobian(200),
           "render 84x84, 4 markers alone": lambda: bench.time_render_targets(camera, 100)}[name]
-    def run() -> tuple[float, float]:
+    def run() -> dict[str, float]:
         durations = fn()
         # calls per second over the batch (total time / calls), like the env rows' steps per second
-        return 1.0 / float(np.mean(durations)), float(np.median(durations))
+        return {"rate": 1.0 / float(np.mean(durations)), "call": float(np.median(durations))}
 
     return run
 
@@ -128,13 +153,14 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
     for name in ("steps", "repeats", "num_envs"):
         if getattr(config, name) < 1:
             raise ValueError(f"{name} must be a positive integer, got {getattr(config, name)!r}")
-    runners: dict[str, Callable[[], tuple[float, float | None]]] = {}
+    runners: dict[str, Callable[[], dict[str, float]]] = {}
     meta: dict[str, dict[str, Any]] = {}
     for env_id in config.env_ids:
         for robot in config.robots:
             for obs_mode in config.obs_modes:
                 key = f"{env_id} robot={robot} obs_mode={obs_mode}"
-                runners[key] = _env_runner(env_id, config.steps, config.seed, robot=robot, obs_mode=obs_mode)
+                runners[key] = _env_runner(env_id, config.steps, config.seed, paired_render=obs_mode == "rgb",
+                                           robot=robot, obs_mode=obs_mode)
                 meta[key] = {"kind": "env", "env_id": env_id, "robot": robot, "obs_mode": obs_mode}
     runners["Pendulum-v1"] = _env_runner("Pendulum-v1", config.steps, config.seed)
     meta["Pendulum-v1"] = {"kind": "reference"}
@@ -159,22 +185,24 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
             lambda e=env_id, n=n: gym.vector.SyncVectorEnv([lambda: gym.make(e, robot="free")] * n), 5, config.seed)
         meta[key_b] = {"kind": "vector", "env_id": env_id}
         meta[key_s] = {"kind": "vector", "env_id": env_id}
-    rates: dict[str, list[float]] = {k: [] for k in runners}
-    calls: dict[str, list[float]] = {k: [] for k in runners}
+    rounds: dict[str, list[dict[str, float]]] = {k: [] for k in runners}
     for r in range(config.repeats):
         for key, run in runners.items():
             if progress is not None:
                 progress(f"round {r + 1}/{config.repeats}: {key}")
-            rate, call = run()
-            rates[key].append(rate)
-            if call is not None:
-                calls[key].append(call * 1e6)
+            rounds[key].append(run())
     results = {}
     for key in runners:
-        row = {**meta[key], "rates": rates[key], "median": float(np.median(rates[key]))}
-        if calls[key]:
-            row["call_us"] = calls[key]
-            row["call_us_median"] = float(np.median(calls[key]))
+        rs = rounds[key]
+        row = {**meta[key], "rates": [x["rate"] for x in rs], "median": float(np.median([x["rate"] for x in rs]))}
+        if "call" in rs[0]:
+            row["call_us"] = [x["call"] * 1e6 for x in rs]
+            row["call_us_median"] = float(np.median(row["call_us"]))
+        if "render_call" in rs[0]:
+            # per round: the step over the bare render timed right after it (medians; means with resets)
+            row["paired_render_us"] = [x["render_call"] * 1e6 for x in rs]
+            row["paired_ratio_median"] = float(np.median([x["call"] / x["render_call"] for x in rs]))
+            row["paired_ratio_throughput"] = float(np.median([1.0 / (x["rate"] * x["render_mean"]) for x in rs]))
         results[key] = row
     return {"machine": _machine(), "config": {"steps": config.steps, "repeats": config.repeats,
                                               "num_envs": config.num_envs}, "results": results,
@@ -189,17 +217,16 @@ def _machine() -> dict[str, Any]:
 def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
     out: dict[str, float] = {}
     ref = results.get("PandaReach-v3", {}).get("median")
-    bare = results.get("render 84x84, 4 markers alone", {})
     for key, row in results.items():
         if row["kind"] != "env":
             continue
         if ref and row["obs_mode"] == "features":
             out[f"{key} / PandaReach-v3"] = row["median"] / ref
-        if bare and row["obs_mode"] == "rgb":
-            # The cost of a step over that of the bare render: per call (medians, resets excluded), and per second
-            # of throughput (resets and every slow call included).
-            out[f"step / bare render, median per call: {key}"] = row["call_us_median"] / bare["call_us_median"]
-            out[f"step / bare render, throughput: {key}"] = bare["median"] / row["median"]
+        if "paired_ratio_median" in row:
+            # The cost of a step over that of the bare render timed after each step: per call (medians, resets
+            # excluded), and per second of throughput (resets and every slow call included).
+            out[f"step / bare render, median per call: {key}"] = row["paired_ratio_median"]
+            out[f"step / bare render, throughput: {key}"] = row["paired_ratio_throughput"]
     for key, row in results.items():
         if row["kind"] == "vector" and "make_vec" in key:
             sync = key.replace("make_vec", "SyncVectorEnv")

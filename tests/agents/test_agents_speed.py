@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from agents.cli import main as cli_main
@@ -22,9 +23,9 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
         assert len(row["rates"]) == 2 and row["median"] > 0 and len(row["call_us"]) == 2
     ratios = report["ratios"]
     key = "vsenvs/PointDepth-v0 robot=free obs_mode=rgb"
-    assert ratios[f"step / bare render, median per call: {key}"] == pytest.approx(
-        env_rgb["call_us_median"] / bare["call_us_median"])
-    assert ratios[f"step / bare render, throughput: {key}"] == pytest.approx(bare["median"] / env_rgb["median"])
+    paired = np.median(np.array(env_rgb["call_us"]) / np.array(env_rgb["paired_render_us"]))
+    assert ratios[f"step / bare render, median per call: {key}"] == pytest.approx(paired)
+    assert ratios[f"step / bare render, throughput: {key}"] == pytest.approx(env_rgb["paired_ratio_throughput"])
     assert ratios["vsenvs/PointDepth-v0 make_vec num_envs=4 robot=free / SyncVectorEnv"] > 0
     table = capsys.readouterr().out
     assert "| vsenvs/PointDepth-v0 robot=free obs_mode=features |" in table and "Machine: " in table

@@ -26,6 +26,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.camera import PinholeCamera
@@ -75,6 +76,25 @@ def as_camera(camera: PinholeCamera | dict | None) -> PinholeCamera:
                 f"width, height, fov_y_deg; got keys {sorted(keys)}"
             ) from exc
     raise ValueError(f"camera must be a PinholeCamera or a dict, got {type(camera).__name__}")
+
+
+@njit(cache=True)
+def _action_twist(action: np.ndarray, vmax: float, wmax: float) -> tuple[bool, np.ndarray, np.ndarray]:
+    """``(finite, a, u)``: whether the action (6,) is finite, the action clipped to [-1, 1]^6, and the twist
+    ``v = a[:3] vmax`` scaled to norm ``<= vmax``, ``w = a[3:] wmax`` (m/s, rad/s)."""
+    a = np.empty(6)
+    u = np.empty(6)
+    finite = True
+    for i in range(6):
+        if not math.isfinite(action[i]):
+            finite = False
+        a[i] = min(max(action[i], -1.0), 1.0)
+        u[i] = a[i] * (vmax if i < 3 else wmax)
+    speed = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    if speed > vmax:
+        for i in range(3):
+            u[i] *= vmax / speed
+    return finite, a, u
 
 
 class VisualServoEnv(gym.Env):
@@ -166,13 +186,7 @@ class VisualServoEnv(gym.Env):
 
     def _twist_of(self, a: np.ndarray) -> np.ndarray:
         """:meth:`action_to_twist` of an action already checked and clipped to [-1, 1]^6."""
-        vmax = self.max_linear_velocity
-        u = a * np.array([vmax, vmax, vmax, self.max_angular_velocity, self.max_angular_velocity,
-                          self.max_angular_velocity])
-        speed = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-        if speed > vmax:
-            u[:3] *= vmax / speed
-        return u
+        return _action_twist(a, self.max_linear_velocity, self.max_angular_velocity)[1]
 
     def twist_to_action(self, twist: np.ndarray) -> np.ndarray:
         """Action (6,) float32 whose mapped twist is ``twist`` after uniform saturation to the env's bounds.
@@ -218,7 +232,7 @@ class VisualServoEnv(gym.Env):
         Returns the twist actually applied and the measurement. Environments whose sensors run faster than the
         control period (the IMU of VisualInertialCalib) override this.
         """
-        applied = self.robot._apply(twist, self.dt).applied  # the twist comes from _twist_of: checked
+        applied = self.robot._apply(twist, self.dt).applied  # the twist of a checked action
         meas = self._measure()
         if meas.visible:
             self._update_observer(meas, applied)
@@ -262,8 +276,8 @@ class VisualServoEnv(gym.Env):
     def step(self, action: np.ndarray):
         if self._meas is None:
             raise RuntimeError("call reset() before step()")
-        a = self._check_action(action)
-        self._last_twist, meas = self._advance(self._twist_of(a))
+        a, u = self._action_and_twist(action)
+        self._last_twist, meas = self._advance(u)
         self._t += self.dt
         self._meas = meas
         estimation = self._estimation()
@@ -288,9 +302,15 @@ class VisualServoEnv(gym.Env):
             raise ValueError(f"action must be a numeric array of shape (6,), got {type(action).__name__}") from exc
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,) (a camera twist (v, w) in [-1, 1]), got shape {a.shape}")
-        if not math.isfinite(a @ a) and not np.isfinite(a).all():  # a . a overflows only for |a_i| > 1e154
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        return np.minimum(np.maximum(a, -1.0), 1.0)
+        return a
+
+    def _action_and_twist(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The checked action clipped to [-1, 1]^6 and its camera twist (:meth:`action_to_twist`)."""
+        finite, a, u = _action_twist(self._check_action(action), self.max_linear_velocity,
+                                     self.max_angular_velocity)
+        if not finite:
+            raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
+        return a, u
 
     def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
         w = self.reward_weights
