@@ -10,10 +10,11 @@ and an eye-in-hand render of four point markers alone at the observation size (a
 
 Two statistics per row: calls per second over a batch (steps per second for an environment, resets included; the
 calls of a bare operation), and the median duration of one call (for an environment, of one ``step``, resets
-excluded). For the cost of an env step with pixels over the bare render, each ``rgb`` step is followed by one bare
-render of four markers at the same size, timed on its own (the machine's speed drifts by up to 2x within a minute
-on a shared host: only measurements taken call after call compare); the ratio is reported both ways, per call
-(medians) and per second of throughput (means, resets included), as the median over rounds.
+excluded). For the cost of an env step with pixels over the bare render, the ``rgb`` steps are measured in batches
+of 25, each followed by 25 bare renders of four markers at the same size, timed one by one (the machine's speed
+drifts by up to 2x within a minute on a shared host: only measurements taken side by side compare); the ratio is
+reported both ways, per call (medians) and per second of throughput (means, resets included), as the median over
+rounds.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ import vsenvs
 from vsenvs.envs.base import OBS_MODES, ROBOTS
 
 __all__ = ["SpeedConfig", "run_speed", "format_table"]
+
+_PAIR_BATCH = 25  # env steps, then as many bare renders, in turn (see _env_runner)
 
 
 @dataclass
@@ -64,9 +67,11 @@ def _env_runner(env_id: str, steps: int, seed: int, paired_render: bool = False,
                 **kwargs: Any) -> Callable[[], dict[str, float]]:
     """Steps per second over ``steps`` random steps (resets included) and the median step (resets excluded).
 
-    With ``paired_render``, each step is followed by one bare render of four markers at the env's observation size
-    (:func:`vsenvs.sim.bench.bare_render_scene`), timed on its own: the two costs are then measured side by side,
-    call after call, so that a machine slowing down for a while slows both alike.
+    With ``paired_render``, every ``_PAIR_BATCH`` steps are followed by as many bare renders of four markers at the
+    env's observation size (:func:`vsenvs.sim.bench.bare_render_scene`), each timed on its own: the two costs are
+    measured side by side within a fraction of a second, so that a machine slowing down for a while slows both
+    alike. (Batches, not alternate calls: a render between every two steps evicts the caches the step runs in and
+    doubles the measured cost of its Python part.)
     """
     env = gym.make(env_id, **kwargs)
     env.reset(seed=seed)
@@ -89,10 +94,11 @@ def _env_runner(env_id: str, steps: int, seed: int, paired_render: bool = False,
             if terminated or truncated:
                 env.reset()
             busy += time.perf_counter() - t
-            if bare is not None:
-                t = time.perf_counter()
-                bare()
-                renders[i] = time.perf_counter() - t
+            if bare is not None and ((i + 1) % _PAIR_BATCH == 0 or i + 1 == steps):
+                for j in range(i - i % _PAIR_BATCH, i + 1):
+                    t = time.perf_counter()
+                    bare()
+                    renders[j] = time.perf_counter() - t
         out = {"rate": steps / busy, "call": float(np.median(durations))}
         if bare is not None:
             out["render_call"] = float(np.median(renders))
