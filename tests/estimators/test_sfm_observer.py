@@ -330,30 +330,50 @@ def test_bad_step_arguments_raise_value_error_naming_them() -> None:
     np.testing.assert_array_equal(observer.estimate, chi)  # rejected updates leave the state alone
 
 
+def _draw_case(name: str, rng: np.random.Generator, dt: float):
+    """(model, s0, s1, chi) of a random but valid measurement pair for the compiled models."""
+    if name == "points":
+        s0 = rng.uniform(-0.4, 0.4, (4, 2))
+        return PerspectivePointsModel(4), s0, s0 + dt * rng.normal(0.0, 0.3, (4, 2)), rng.uniform(0.5, 4.0, 4)
+    if name == "plane-points":
+        s0 = rng.uniform(-0.4, 0.4, (4, 2))
+        return PlanePointsModel(4), s0, s0 + dt * rng.normal(0.0, 0.3, (4, 2)), rng.uniform(0.5, 4.0, 4)
+    center = np.array([0.05, -0.03, 0.7]) + rng.normal(0.0, 0.05, 3)
+    R = rng.uniform(0.02, 0.08)
+    if name == "sphere":
+        s0 = SphereModel.measure(center, R)[0]
+        return SphereModel(), s0, s0 + dt * rng.normal(0.0, 0.5, 3), np.array([1.0 / R])
+    axis = rng.normal(size=3)
+    s0 = CylinderModel.measure(center, axis, R)[0]
+    s1 = s0 + dt * rng.normal(0.0, 0.5, 6)
+    return CylinderModel(), s0, s1, np.array([1.0 / R])
+
+
+@pytest.mark.parametrize("name", ["points", "plane-points", "sphere", "cylinder"])
 @pytest.mark.parametrize("alpha", [200.0, 3e4])
-def test_compiled_point_update_equals_the_generic_rk4(alpha: float) -> None:
-    """The compiled block-diagonal update of the points model against the observer's generic path: sub-steps from
+def test_compiled_update_equals_the_generic_rk4(name: str, alpha: float) -> None:
+    """The compiled updates (closed-form gain) against the observer's generic path: sub-steps from
     ``_fast_rate``, RK4 on the generic right-hand side (full H from the SVD of Omega)."""
     from vsenvs.estimators.active_sfm import _RATE_STEP
     from vsenvs.estimators.sfm_models import SfMModel
 
     rng = np.random.default_rng(5)
-    model = PerspectivePointsModel(4)
-    obs = ActiveSfMObserver(model, alpha=alpha)
-    gains = (obs.alpha, obs.damping, obs.d2, obs.d1_min)
     dt = 0.04
+    substeps = set()
     for _ in range(10):
-        s0 = rng.uniform(-0.4, 0.4, (4, 2))
+        model, s0, s1, chi = _draw_case(name, rng, dt)
+        assert model.has_compiled_update
+        obs = ActiveSfMObserver(model, alpha=alpha)
+        gains = (obs.alpha, obs.damping, obs.d2, obs.d1_min)
         u = np.concatenate([rng.normal(0.0, 0.15, 3), rng.normal(0.0, 0.4, 3)])
-        s1 = s0 + dt * rng.normal(0.0, 0.3, (4, 2))
-        chi = rng.uniform(0.5, 4.0, 4)
         obs.reset(chi, s0)
-        obs._s_hat = obs._s_hat + rng.normal(0.0, 1e-3, 8)
+        obs._s_hat = obs._s_hat + rng.normal(0.0, 1e-3, model.m)
         s_hat = obs._s_hat.copy()
         got = obs.update(s1, u, dt)
         fast = max(obs._fast_rate(s0, u, chi), obs._fast_rate(s1, u, chi))
         n = min(max(int(np.ceil(dt * fast / _RATE_STEP)), int(np.ceil(dt / obs.max_step)), 1), obs.max_substeps)
         assert obs.substeps == n
+        substeps.add(n)
         h, c = dt / n, chi.copy()
         for i in range(n):
             sa, sm, sb = (s0 + t * (s1 - s0) for t in (i / n, (i + 0.5) / n, (i + 1) / n))
@@ -366,3 +386,5 @@ def test_compiled_point_update_equals_the_generic_rk4(alpha: float) -> None:
         np.testing.assert_allclose(got, c, rtol=1e-10)
         np.testing.assert_allclose(obs.s_hat, s_hat, atol=1e-12)
         assert obs.sigma_min == pytest.approx(model.sigma_min(s1, u[:3]), rel=1e-12)
+    if alpha > 1e4:
+        assert max(substeps) > 2  # the fast gains need more than the minimum number of sub-steps

@@ -15,6 +15,7 @@ from vsenvs.envs.measure import fit_image_line, line_chord, marker_mask, mask_ed
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import CylinderModel
 from vsenvs.features import cylinder_limb_lines
+from vsenvs.geometry import cross3
 
 __all__ = ["CylinderRadiusEnv", "CYLINDER_RGBA", "CYLINDER_LENGTH", "cylinder_from_limb_lines", "perturb_lines"]
 
@@ -30,7 +31,7 @@ _CAP_SIN = np.sin(np.linspace(0.0, 2.0 * np.pi, _CAP_SAMPLES, endpoint=False))
 
 def _perpendicular_unit(a: np.ndarray) -> np.ndarray:
     """A unit vector perpendicular to the unit vector a."""
-    e = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e = cross3(a, np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
     return e / np.linalg.norm(e)
 
 
@@ -69,7 +70,7 @@ def cylinder_from_limb_lines(lines: np.ndarray, interior: np.ndarray,
         n = np.array([np.cos(theta), np.sin(theta), -rho])
         n /= np.linalg.norm(n)
         normals.append(n if n @ interior >= 0.0 else -n)
-    a = np.cross(normals[0], normals[1])
+    a = cross3(normals[0], normals[1])
     na = float(np.linalg.norm(a))
     if na < 1e-12:
         raise ValueError(f"lines must be two distinct limb lines, got {lines.tolist()}")
@@ -310,7 +311,7 @@ class CylinderRadiusEnv(VisualServoEnv):
             if np.any(lam <= 0.0) or np.any(np.abs(t) >= half):
                 return False
         e1 = _perpendicular_unit(a)
-        circle = R * (np.outer(_CAP_COS, e1) + np.outer(_CAP_SIN, np.cross(a, e1)))
+        circle = R * (np.outer(_CAP_COS, e1) + np.outer(_CAP_SIN, cross3(a, e1)))
         for sign in (-1.0, 1.0):
             P = X + sign * half * a + circle
             front = P[:, 2] > 0.0

@@ -13,7 +13,8 @@ from vsenvs.envs.measure import detect_markers, marker_mask, polygon_corners, pr
 from vsenvs.envs.point_depth import draw_initial_factor
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import PlaneMomentsModel, PlanePointsModel
-from vsenvs.geometry import check_pose, exp_so3, inverse, rotation_about
+from vsenvs.geometry import check_pose, exp_so3, rotation_about
+from vsenvs.sim.resolved_rate import rigid_between
 
 __all__ = ["PlaneStructureEnv", "PLANE_FEATURES", "PLANE_POINTS", "PLANE_POLYGON", "PLATE_SIZE", "MARKER_RGBA",
            "POLYGON_RGBA"]
@@ -211,7 +212,7 @@ class PlaneStructureEnv(VisualServoEnv):
 
     def cMo(self) -> np.ndarray:
         """(4, 4) true current pose of the target in the camera frame."""
-        return inverse(self.robot.camera_pose()) @ self._wMo
+        return rigid_between(self.robot.camera_pose(), self._wMo)
 
     def points_camera(self) -> np.ndarray:
         """(5, 3) true positions of the markers (or pentagon vertices) in the current camera frame, m."""
@@ -285,7 +286,7 @@ class PlaneStructureEnv(VisualServoEnv):
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         chi = self.true_plane()
-        plane = self.plane_estimate()
+        plane = self._plane_hat = self.plane_estimate()  # kept for the observation and the info of this step
         err = float(np.linalg.norm(plane - chi) / np.linalg.norm(chi))
         sigma = 0.0
         if self._meas.visible:
@@ -301,7 +302,7 @@ class PlaneStructureEnv(VisualServoEnv):
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
-        plane = np.clip(self.plane_estimate(), -10.0, 10.0)
+        plane = np.clip(self._plane_hat, -10.0, 10.0)
         if self.features == "points":
             s = np.nan_to_num(meas.s, nan=0.0)
             chi_hat = self.observer.estimate
@@ -316,7 +317,7 @@ class PlaneStructureEnv(VisualServoEnv):
         return self.structure_model.feature(meas.s.reshape(self.n_points, 2))
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
-        plane = self.plane_estimate()
+        plane = self._plane_hat
         depth = np.nan
         if meas.visible:
             inv = float(plane @ np.array([meas.centroid[0], meas.centroid[1], 1.0]))

@@ -209,7 +209,7 @@ class ActiveSfMObserver:
             self.substeps = 0
             return chi.copy()
         s0 = self._s_prev
-        if self._H_fixed is None and self.model.has_batched_update:
+        if self._H_fixed is None and self.model.has_compiled_update:
             self.substeps, self._sigma_min = self.model._update_in_place(
                 s0, s1, u, self._s_hat, chi, dt, (self.alpha, self.damping, self.d2, self.d1_min), self.max_step,
                 self.max_substeps, _RATE_STEP)

@@ -30,7 +30,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
 from vsenvs.estimators.vi_kernels import vi_update
-from vsenvs.geometry import check_pose, check_rotation
+from vsenvs.geometry import check_pose, check_rotation, cross3
 
 __all__ = [
     "AttitudeEstimate",
@@ -53,10 +53,6 @@ _EYE3.flags.writeable = False
 
 def _skew(w: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _vex_pa(M: np.ndarray) -> np.ndarray:
@@ -209,7 +205,7 @@ class ExcitationFilter:
         """Excitation ``|w_dot x w_ddot|`` of the current estimate (0 before the first sample)."""
         if self._X is None:
             return 0.0
-        c = _cross(self._X[1], self._X[2])
+        c = cross3(self._X[1], self._X[2])
         return float(math.sqrt(c @ c))
 
     def update(self, gyro: object, dt: float) -> float:

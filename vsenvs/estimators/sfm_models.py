@@ -45,6 +45,8 @@ import numpy as np
 from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.estimators._moments import MOMENT_KINDS, centred_moments, moment_feature_dynamics
 from vsenvs.estimators.point_kernels import points_rhs, points_sigma_min, points_update, points_update_one
+from vsenvs.estimators.radius_kernels import radius_update_one
+from vsenvs.geometry import cross3
 
 __all__ = [
     "SfMModel",
@@ -58,10 +60,6 @@ __all__ = [
 ]
 
 _TINY = 1e-12
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def assigned_gain(
@@ -119,8 +117,8 @@ class SfMModel(ABC):
     """
 
     name: str = "model"
-    #: whether the model has a compiled ``_batched_update`` for the assigned gain (the points models).
-    has_batched_update: bool = False
+    #: whether the model has a compiled ``_update_in_place`` for the assigned gain (points, sphere, cylinder).
+    has_compiled_update: bool = False
 
     def __init__(self, m: int, p: int, measurement_shape: tuple[int, ...]) -> None:
         self.m = int(m)
@@ -322,7 +320,7 @@ class PerspectivePointsModel(SfMModel):
     """
 
     name = "points"
-    has_batched_update = True
+    has_compiled_update = True
 
     def __init__(self, n_points: int = 1) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
@@ -553,7 +551,7 @@ class SphericalPointModel(_RankOneModel):
         return self._unit(s)
 
     def _f_s(self, s: np.ndarray, w: np.ndarray) -> np.ndarray:
-        return _cross(self._unit(s), w)
+        return cross3(self._unit(s), w)
 
     def _omega_basis(self, s: np.ndarray) -> np.ndarray:
         s = self._unit(s)
@@ -585,6 +583,7 @@ class SphereModel(_RankOneModel):
     """
 
     name = "sphere"
+    has_compiled_update = True
 
     def __init__(self) -> None:
         super().__init__(m=3, p=1, measurement_shape=(3,))
@@ -600,13 +599,19 @@ class SphereModel(_RankOneModel):
         return s.copy()
 
     def _f_s(self, s: np.ndarray, w: np.ndarray) -> np.ndarray:
-        return _cross(s, w)
+        return cross3(s, w)
 
     def _omega_basis(self, s: np.ndarray) -> np.ndarray:
         return -np.eye(3)[:, None, :]
 
     def _omega(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:
         return -v[None, :]
+
+    def _update_in_place(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
+                         dt: float, gains: tuple[float, float, float, float], max_step: float, max_substeps: int,
+                         rate_step: float) -> tuple[int, float]:
+        """Compiled observer update (:func:`~vsenvs.estimators.radius_kernels.radius_update_one`)."""
+        return radius_update_one(s0, s1, u, s_hat, chi, False, *gains, dt, max_step, max_substeps, rate_step)
 
     def _f_chi(self, s: np.ndarray, chi: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.zeros(1)
@@ -629,6 +634,7 @@ class CylinderModel(_RankOneModel):
     """
 
     name = "cylinder"
+    has_compiled_update = True
 
     def __init__(self) -> None:
         super().__init__(m=3, p=1, measurement_shape=(6,))
@@ -666,7 +672,7 @@ class CylinderModel(_RankOneModel):
         return s[:3].copy()
 
     def _f_s(self, s: np.ndarray, w: np.ndarray) -> np.ndarray:
-        return _cross(s[:3], w)
+        return cross3(s[:3], w)
 
     def _omega_basis(self, s: np.ndarray) -> np.ndarray:
         a = self._axis(s)
@@ -675,6 +681,12 @@ class CylinderModel(_RankOneModel):
     def _omega(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:
         a = self._axis(s)
         return (a * (a @ v) - v)[None, :]
+
+    def _update_in_place(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
+                         dt: float, gains: tuple[float, float, float, float], max_step: float, max_substeps: int,
+                         rate_step: float) -> tuple[int, float]:
+        """Compiled observer update (:func:`~vsenvs.estimators.radius_kernels.radius_update_one`)."""
+        return radius_update_one(s0, s1, u, s_hat, chi, True, *gains, dt, max_step, max_substeps, rate_step)
 
     def _f_chi(self, s: np.ndarray, chi: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.zeros(1)
@@ -755,7 +767,7 @@ class PlaneMomentsModel(SfMModel):
         return self._dyn(s)[2] @ v
 
     def _f_chi(self, s: np.ndarray, chi: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return -_cross(u[3:], chi) + chi * (chi @ u[:3])
+        return -cross3(u[3:], chi) + chi * (chi @ u[:3])
 
     def _terms(
         self, s: np.ndarray, u: np.ndarray, chi: np.ndarray

@@ -16,7 +16,7 @@ import numpy as np
 from vsenvs._checks import as_array, check_positive
 from vsenvs.features._validate import nonzero_vector
 from vsenvs.features.line import line_interaction
-from vsenvs.geometry import skew
+from vsenvs.geometry import cross3, skew
 
 __all__ = [
     "cylinder_limb_lines",
@@ -57,7 +57,7 @@ def cylinder_limb_lines(point: np.ndarray, direction: np.ndarray, radius: float)
     p, a, R = _cylinder(point, direction, radius)
     X0 = as_array("point", point, (3,))
     q = R * p / np.sqrt(p @ p - R * R)
-    w = np.cross(X0, a)
+    w = cross3(X0, a)
     out = np.empty(4)
     for k, n in enumerate((q - w, q + w)):
         nxy = float(np.hypot(n[0], n[1]))

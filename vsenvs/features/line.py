@@ -19,6 +19,7 @@ import numpy as np
 
 from vsenvs._checks import as_array
 from vsenvs.features._validate import nonzero_vector, plane_abcd, same_shape, scalar_or_vector
+from vsenvs.geometry import cross3
 
 __all__ = [
     "wrap_angle",
@@ -129,7 +130,7 @@ def project_line(point: np.ndarray, direction: np.ndarray, normal: np.ndarray | 
     if dist <= 1e-12 * scale:
         raise ValueError(f"the line through point {P.tolist()} with direction {d.tolist()} passes through the "
                          f"camera centre: its image is a point, not a line")
-    n = np.cross(P, d)
+    n = cross3(P, d)
     nxy = float(np.hypot(n[0], n[1]))
     if nxy <= 1e-12 * float(np.linalg.norm(n)):
         raise ValueError(f"the line through point {P.tolist()} with direction {d.tolist()} lies in the plane Z = 0 "

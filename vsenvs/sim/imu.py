@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
-from vsenvs.geometry import check_pose, check_rotation, exp_so3, homogeneous, inverse
+from vsenvs.geometry import check_pose, check_rotation, cross3, exp_so3, homogeneous, inverse
 
 __all__ = ["Imu", "ImuReading", "body_motion", "GRAVITY", "DEFAULT_BRC", "DEFAULT_BPC"]
 
@@ -75,13 +75,8 @@ def _body_motion(wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray,
     """:func:`body_motion` of checked arguments, with ``cMb = bMc^-1``."""
     wRc, cRb, cPb = wMc[:3, :3], cMb[:3, :3], cMb[:3, 3]
     v, w, v_dot, w_dot = u[:3], u[3:], u_dot[:3], u_dot[3:]
-    a_c = v_dot + _cross(w_dot, cPb) + _cross(w, v + _cross(w, cPb))
+    a_c = v_dot + cross3(w_dot, cPb) + cross3(w, v + cross3(w, cPb))
     return wRc @ cRb, cRb.T @ w, wRc @ a_c
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two (3,) vectors (``np.cross`` costs ten times more on 3-vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 class Imu:
