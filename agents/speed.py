@@ -11,10 +11,10 @@ and an eye-in-hand render of four point markers alone at the observation size (a
 Two statistics per row: calls per second over a batch (steps per second for an environment, resets included; the
 calls of a bare operation), and the median duration of one call (for an environment, of one ``step``, resets
 excluded). For the cost of an env step with pixels over the bare render, the ``rgb`` steps are measured in batches
-of 25, each followed by 25 bare renders of four markers at the same size, timed one by one (the machine's speed
-drifts by up to 2x within a minute on a shared host: only measurements taken side by side compare); the ratio is
-reported both ways, per call (medians) and per second of throughput (means, resets included), as the median over
-rounds.
+of 25, each followed by 25 bare renders of the environment's own targets (its render-only scene at the current
+camera pose and the observation size), timed one by one (the machine's speed drifts by up to 2x within a minute on
+a shared host: only measurements taken side by side compare); the ratio is reported both ways, per call (medians)
+and per second of throughput (means, resets included), as the median over rounds.
 """
 
 from __future__ import annotations
@@ -67,11 +67,11 @@ def _env_runner(env_id: str, steps: int, seed: int, paired_render: bool = False,
                 **kwargs: Any) -> Callable[[], dict[str, float]]:
     """Steps per second over ``steps`` random steps (resets included) and the median step (resets excluded).
 
-    With ``paired_render``, every ``_PAIR_BATCH`` steps are followed by as many bare renders of four markers at the
-    env's observation size (:func:`vsenvs.sim.bench.bare_render_scene`), each timed on its own: the two costs are
-    measured side by side within a fraction of a second, so that a machine slowing down for a while slows both
-    alike. (Batches, not alternate calls: a render between every two steps evicts the caches the step runs in and
-    doubles the measured cost of its Python part.)
+    With ``paired_render``, every ``_PAIR_BATCH`` steps are followed by as many bare renders of the environment's
+    own targets (its render-only scene, from the current camera pose, at the observation size), each timed on its
+    own: the two costs are measured side by side within a fraction of a second, so that a machine slowing down for
+    a while slows both alike. (Batches, not alternate calls: a render between every two steps evicts the caches the
+    step runs in and doubles the measured cost of its Python part.)
     """
     env = gym.make(env_id, **kwargs)
     env.reset(seed=seed)
@@ -79,10 +79,10 @@ def _env_runner(env_id: str, steps: int, seed: int, paired_render: bool = False,
     actions = [env.action_space.sample() for _ in range(steps)]
     bare = None
     if paired_render:
-        from vsenvs.sim.bench import bare_render_scene
+        inner = env.unwrapped
 
-        sim, bare = bare_render_scene(env.unwrapped.obs_camera)
-        bare()  # builds the markers
+        def bare() -> None:
+            inner.sim.render(inner.obs_camera, inner.robot.camera_pose())
 
     def run() -> dict[str, float]:
         durations, renders = np.empty(steps), np.empty(steps)

@@ -1,0 +1,47 @@
+"""Print the README's speed tables from the JSON of ``vsenvs speed`` (``make bench`` writes ``runs/speed.json``).
+
+    python tools/speed_table.py runs/speed.json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def _rate(results: dict, key: str) -> str:
+    return f"{results[key]['median']:,.0f}" if key in results else "-"
+
+
+def _call(results: dict, key: str) -> str:
+    row = results.get(key, {})
+    return f"{row['call_us_median']:,.0f}" if "call_us_median" in row else "-"
+
+
+def tables(report: dict) -> str:
+    results, ratios = report["results"], report["ratios"]
+    env_ids = sorted({row["env_id"] for row in results.values() if row["kind"] == "env"},
+                     key=lambda e: list(results).index(next(k for k in results if k.startswith(e + " "))))
+    lines = ["| environment | panda, features | free, features | panda, rgb | free, rgb "
+             "| panda, features: us per step |", "|---|---:|---:|---:|---:|---:|"]
+    for env_id in env_ids:
+        k = {(r, m): f"{env_id} robot={r} obs_mode={m}" for r in ("panda", "free") for m in ("features", "rgb")}
+        lines.append(f"| `{env_id}` | {_rate(results, k['panda', 'features'])}"
+                     f" | {_rate(results, k['free', 'features'])} | {_rate(results, k['panda', 'rgb'])}"
+                     f" | {_rate(results, k['free', 'rgb'])} | {_call(results, k['panda', 'features'])} |")
+    lines += ["", "| reference or operation | per second | us per call (median) |", "|---|---:|---:|"]
+    for key, row in results.items():
+        if row["kind"] in ("reference", "primitive"):
+            lines.append(f"| {key} | {row['median']:,.0f} | {_call(results, key)} |")
+        elif row["kind"] == "vector":
+            lines.append(f"| {key} | {row['median']:,.0f} env-steps | - |")
+    lines += ["", "| ratio (same run) | value |", "|---|---:|"]
+    for key, value in ratios.items():
+        if any(name in key for name in ("PointDepth-v0 robot=panda", "IBVSReach-v0 robot=panda", "make_vec")):
+            lines.append(f"| {key} | {value:.2f} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    with open(sys.argv[1] if len(sys.argv) > 1 else "runs/speed.json") as fh:
+        print(tables(json.load(fh)))
