@@ -182,9 +182,21 @@ def integrate_twists(wMc: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
 
 # ===================================================================== kinematics
 @njit(cache=True)
+def _mul4_into(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
+    """C = A @ B for (4, 4) homogeneous transforms, C distinct from A and B."""
+    for i in range(3):
+        for j in range(4):
+            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+        C[i, 3] += A[i, 3]
+    C[3, 0] = C[3, 1] = C[3, 2] = 0.0
+    C[3, 3] = 1.0
+
+
+@njit(cache=True)
 def _chain(O: np.ndarray, tail: np.ndarray, q: np.ndarray, axes: np.ndarray, origins: np.ndarray) -> np.ndarray:
     """Camera pose (4, 4); fills the world joint axes (7, 3) and origins (7, 3)."""
     T = np.eye(4)
+    T2 = np.empty((4, 4))
     L = np.empty((4, 4))
     for k in range(q.shape[0]):
         c, s = math.cos(q[k]), math.sin(q[k])
@@ -195,11 +207,14 @@ def _chain(O: np.ndarray, tail: np.ndarray, q: np.ndarray, axes: np.ndarray, ori
             L[i, 1] = c * Ok[i, 1] - s * Ok[i, 0]
             L[i, 2] = Ok[i, 2]
             L[i, 3] = Ok[i, 3]
-        T = _mul4(T, L)
+        _mul4_into(T, L, T2)
+        T, T2 = T2, T
         for i in range(3):
             axes[k, i] = T[i, 2]
             origins[k, i] = T[i, 3]
-    return _mul4(T, tail)
+    M = np.empty((4, 4))
+    _mul4_into(T, tail, M)
+    return M
 
 
 @njit(cache=True)
