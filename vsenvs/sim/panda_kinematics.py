@@ -1,4 +1,5 @@
-"""Forward kinematics and Jacobian of the Franka Panda in numpy (double precision, no PyBullet call).
+"""Forward kinematics and Jacobian of the Franka Panda in double precision, without PyBullet (the compiled chain of
+:mod:`vsenvs.sim.resolved_rate`).
 
 The joint origins are those of ``franka_panda/panda.urdf`` in ``pybullet_data`` (fixed base at the world origin),
 copied here digit for digit, so that the result agrees with PyBullet's link poses (which are single precision, to
