@@ -490,3 +490,18 @@ def test_velocity_limit_constants_match_the_urdf(sim: Simulation) -> None:
         assert info["max_velocity"] == pytest.approx(PANDA_VELOCITY_LIMITS[j])
         assert info["lower"] <= PANDA_JOINT_LOWER[j] < PANDA_JOINT_UPPER[j] <= info["upper"]
     assert math.isclose(float(np.linalg.det(PANDA_EMC[:3, :3])), 1.0)
+
+
+def test_free_camera_stays_rigid_and_exact_over_a_long_run() -> None:
+    """integrate_twists: wMc exp(u dt) with one Newton polar step; 20,000 random steps stay orthonormal to round-off
+    and equal to the product of exact exponentials (computed independently with geometry.exp_se3)."""
+    rng = np.random.default_rng(1)
+    cam = FreeCamera()
+    M = cam.camera_pose()
+    for _ in range(20000):
+        u = np.concatenate([rng.normal(0.0, 0.1, 3), rng.normal(0.0, 0.5, 3)])
+        cam.apply_camera_twist(u, 0.04)
+        M = M @ exp_se3(u * 0.04)
+    R = cam.camera_pose()[:3, :3]
+    assert np.max(np.abs(R.T @ R - np.eye(3))) < 1e-14
+    np.testing.assert_allclose(cam.camera_pose(), M, atol=1e-9)

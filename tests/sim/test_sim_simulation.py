@@ -149,6 +149,35 @@ def test_removed_and_cleared_targets_disappear(sim: Simulation) -> None:
     assert red(sim.render(CAM, np.eye(4))).any()
 
 
+def test_cleared_targets_are_reused_and_render_like_new_ones(sim: Simulation) -> None:
+    """clear_targets keeps the bodies for the next targets of the same shape: the image equals that of a fresh
+    simulation, the render client does not grow over many resets, and targets of changing geometry reset it."""
+    rng = np.random.default_rng(0)
+    ids = set()
+    for _ in range(30):
+        wP = np.column_stack([rng.uniform(-0.1, 0.1, (4, 2)), rng.uniform(0.5, 0.9, 4)])
+        sim.clear_targets()
+        sim.add_points("points", wP, radius=0.008)
+        rgb = sim.render(CAM, np.eye(4))
+        ids |= set(sim._target_bodies["points"])
+    assert len(ids) == 4  # the same four bodies, moved
+    assert p.getNumBodies(physicsClientId=sim._render) == 1  # PyBullet counts one batch-created body
+    with Simulation() as fresh:
+        fresh.add_points("points", wP, radius=0.008)
+        np.testing.assert_array_equal(fresh.render(CAM, np.eye(4)), rgb)
+    # fewer markers: the spare bodies are removed at the next render; more: new ones are made
+    for n in (2, 6):
+        sim.clear_targets()
+        sim.add_points("points", wP[:1].repeat(n, axis=0) + np.arange(n)[:, None] * [0.02, 0.0, 0.0], radius=0.008)
+        mask = red(sim.render(CAM, np.eye(4)))
+        assert cv2.connectedComponents(mask.astype(np.uint8))[0] - 1 == n
+    for k in range(70):  # a new sphere mesh per episode: the client is reset beyond 64 shapes
+        sim.clear_targets()
+        sim.add_sphere("s", (0.0, 0.0, 0.8), 0.02 + 1e-4 * k)
+        sim.render(CAM, np.eye(4))
+    assert len(sim._shape_cache) <= 65
+
+
 def test_points_markers_project_where_expected(sim: Simulation) -> None:
     wMc = look_at((0.3, 0.1, 0.9), (0.35, 0.0, 0.0))
     wP = np.array([[0.3, 0.0, 0.0], [0.45, 0.1, 0.05], [0.25, -0.12, 0.02]])
