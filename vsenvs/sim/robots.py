@@ -38,7 +38,7 @@ One step of :meth:`PandaRobot.apply_camera_twist`:
    ``ceil(240 dt)`` equal physics sub-steps of at most 1/240 s per call; before each sub-step the motor targets
    are recomputed from a fresh Jacobian so that the camera follows the constant-twist path of the planned twist
    (resolved-rate control at the physics rate; a single velocity held over dt would repeat Euler's error).
-   Measured tracking error 0.1-0.3 % at dt = 0.05 s, about 2-3 ms per call.
+   Measured tracking error 0.1-0.3 % at dt = 0.05 s, about 1.5 ms per call (12 physics sub-steps).
 
 ``TwistResult.applied`` is always measured: ``log_se3(wMc0^-1 wMc1) / dt``.
 
