@@ -188,6 +188,11 @@ class VisualServoEnv(gym.Env):
         """:meth:`action_to_twist` of an action already checked and clipped to [-1, 1]^6."""
         return _action_twist(a, self.max_linear_velocity, self.max_angular_velocity)[1]
 
+    def _scaled_twist(self) -> np.ndarray:
+        """The twist applied during the last step divided by the action scale (6,): its part of the observation."""
+        vmax, wmax = self.max_linear_velocity, self.max_angular_velocity
+        return self._last_twist / np.array([vmax, vmax, vmax, wmax, wmax, wmax])
+
     def twist_to_action(self, twist: np.ndarray) -> np.ndarray:
         """Action (6,) float32 whose mapped twist is ``twist`` after uniform saturation to the env's bounds.
 

@@ -81,6 +81,12 @@ def make_radius_observer(model: SfMModel, radius: float, options: dict, rng: np.
     return observer
 
 
+def radius_estimate(observer: ActiveSfMObserver) -> float:
+    """The observer's radius estimate 1/chi-hat (m); infinity while chi-hat <= 1e-6 1/m."""
+    chi_hat = float(observer.estimate[0])
+    return 1.0 / chi_hat if chi_hat > 1e-6 else np.inf
+
+
 def radius_estimation(observer: ActiveSfMObserver, model: SfMModel, radius: float, s: np.ndarray, visible: bool,
                       v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float]:
     """(relative error |chi-hat - chi| / chi, chi-hat (1,), chi (1,), sigma_min at the measured s and velocity v)."""

@@ -301,15 +301,14 @@ class PlaneStructureEnv(VisualServoEnv):
                 np.asarray(self.structure_model.sigma_min_grad(self._last_xy, v), dtype=np.float64))
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
         plane = np.clip(self._plane_hat, -10.0, 10.0)
         if self.features == "points":
             s = np.nan_to_num(meas.s, nan=0.0)
             chi_hat = self.observer.estimate
             with np.errstate(divide="ignore"):
                 z_hat = np.where(chi_hat > 1e-6, 1.0 / np.maximum(chi_hat, 1e-6), np.inf)
-            return np.concatenate([s, np.clip(z_hat, 0.0, 5.0), plane, self._last_twist / scale])
-        return np.concatenate([self._moments(meas), plane, self._last_twist / scale])
+            return np.concatenate([s, np.clip(z_hat, 0.0, 5.0), plane, self._scaled_twist()])
+        return np.concatenate([self._moments(meas), plane, self._scaled_twist()])
 
     def _moments(self, meas: Measurement) -> np.ndarray:
         if not meas.visible:

@@ -201,11 +201,6 @@ class PointDepthEnv(VisualServoEnv):
         """The measured points for the observation: NaN (a point behind the camera) reads 0."""
         return meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)
 
-    def _scaled_twist(self) -> np.ndarray:
-        """The last applied twist divided by the action scale (6,)."""
-        vmax, wmax = self.max_linear_velocity, self.max_angular_velocity
-        return self._last_twist / np.array([vmax, vmax, vmax, wmax, wmax, wmax])
-
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         z_hat = np.minimum(self._z_hat, 5.0)
         return np.concatenate([self._observed_points(meas), z_hat, self._scaled_twist()])

@@ -243,14 +243,12 @@ class SphereRadiusEnv(VisualServoEnv):
                 np.asarray(self.structure_model.sigma_min_grad(s, v), dtype=np.float64))
 
     def _radius_estimate(self) -> float:
-        chi_hat = float(self.observer.estimate[0])
-        return 1.0 / chi_hat if chi_hat > 1e-6 else np.inf
+        return observers.radius_estimate(self.observer)
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         s = np.nan_to_num(meas.s, nan=0.0)
         r_hat = np.clip(self._radius_estimate(), 0.0, 1.0)
-        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
-        return np.concatenate([s, [r_hat], self._last_twist / scale])
+        return np.concatenate([s, [r_hat], self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         r_hat = self._radius_estimate()

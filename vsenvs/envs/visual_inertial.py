@@ -257,11 +257,10 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         est = self.observer.estimate
-        scale = np.concatenate([np.full(3, self.max_linear_velocity), np.full(3, self.max_angular_velocity)])
         return np.concatenate([
             self._imu_mean, np.degrees(theta_u(est.bRc)), est.gyro_bias, est.accel_bias,
             [np.log10(1.0 + max(self.observer.delta, 0.0))], [self.observer.k3_current],
-            np.nan_to_num(meas.s, nan=0.0), self._last_twist / scale,
+            np.nan_to_num(meas.s, nan=0.0), self._scaled_twist(),
         ])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
