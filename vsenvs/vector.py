@@ -45,7 +45,7 @@ from vsenvs.envs.observers import DEFAULT_POINT_ALPHA
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
 from vsenvs.estimators.active_sfm import _RATE_STEP, ActiveSfMObserver
 from vsenvs.estimators.sfm_models import PerspectivePointsModel
-from vsenvs.sim.resolved_rate import integrate_twists
+from vsenvs.se3_kernels import integrate_twists
 from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
 
 __all__ = ["make_vec", "BatchedPointDepthEnv", "to_sb3", "SUPPORTED_ENV_IDS"]

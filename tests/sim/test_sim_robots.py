@@ -13,6 +13,7 @@ import pytest
 
 from vsenvs.camera import PinholeCamera
 from vsenvs.geometry import exp_se3, homogeneous, integrate_pose, inverse, log_se3, rotation_about
+from vsenvs.se3_kernels import rigid_between, se3_exp, se3_log
 from vsenvs.sim import (
     DEFAULT_CAMERA_POSE,
     PANDA_EMC,
@@ -26,7 +27,7 @@ from vsenvs.sim import (
     TwistResult,
     make_robot,
 )
-from vsenvs.sim.resolved_rate import dls, factorize, masked_svd, rigid_between, se3_exp, se3_log, solve
+from vsenvs.sim.resolved_rate import dls, factorize, masked_svd, solve
 
 DT = 0.05
 TWISTS = {

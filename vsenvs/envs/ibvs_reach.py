@@ -14,7 +14,7 @@ from vsenvs.camera import PinholeCamera
 from vsenvs.envs.base import Measurement
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
 from vsenvs.geometry import check_pose, exp_so3, inverse
-from vsenvs.sim.resolved_rate import rigid_between
+from vsenvs.se3_kernels import rigid_between
 
 __all__ = ["IBVSReachEnv", "ActiveIBVSEnv", "SQUARE_POINTS", "DEFAULT_CDMO", "draw_cMo", "draw_common_initial_chi"]
 

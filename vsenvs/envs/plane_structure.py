@@ -14,7 +14,7 @@ from vsenvs.envs.point_depth import draw_initial_factor
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import PlaneMomentsModel, PlanePointsModel
 from vsenvs.geometry import check_pose, exp_so3, rotation_about
-from vsenvs.sim.resolved_rate import rigid_between
+from vsenvs.se3_kernels import rigid_between
 
 __all__ = ["PlaneStructureEnv", "PLANE_FEATURES", "PLANE_POINTS", "PLANE_POLYGON", "PLATE_SIZE", "MARKER_RGBA",
            "POLYGON_RGBA"]

@@ -20,9 +20,9 @@ from vsenvs.geometry import (
     rotation_error_deg,
     theta_u,
 )
+from vsenvs.se3_kernels import rigid_between, se3_exp, se3_log
 from vsenvs.sim import DEFAULT_BPC, Imu
 from vsenvs.sim.imu import _body_motion
-from vsenvs.sim.resolved_rate import rigid_between, se3_exp, se3_log
 
 __all__ = ["VisualInertialCalibEnv", "TARGET_POINTS"]
 

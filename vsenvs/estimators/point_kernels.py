@@ -15,9 +15,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["points_rhs", "points_update", "points_update_one", "points_sigma_min"]
+__all__ = ["points_rhs", "points_update", "points_update_one", "points_sigma_min", "mode_rate", "TINY2"]
 
-_TINY2 = 1e-24  # |r_k|^2 below this: the point is not excited and its block is d2 I
+TINY2 = 1e-24  # |r_k|^2 below this: the row is not excited and its block of H is d2 I
 
 
 @njit(cache=True)
@@ -32,7 +32,7 @@ def _rhs_point(x: float, y: float, sh0: float, sh1: float, chi: float, u: np.nda
     proj = r0 * st0 + r1 * st1
     sig2 = r0 * r0 + r1 * r1
     coef = 0.0
-    if sig2 > _TINY2:
+    if sig2 > TINY2:
         d1 = max(2.0 * damping * math.sqrt(alpha * sig2), d1_min)
         coef = (d1 - d2) * proj / sig2
     ds0 = x * y * w0 - (1.0 + x * x) * w1 + y * w2 + r0 * chi - d2 * st0 - coef * r0
@@ -77,14 +77,19 @@ def _fast_rate(s: np.ndarray, u: np.ndarray, chi: np.ndarray, sqrt_alpha: float,
         r0 = s[k, 0] * u[2] - u[0]
         r1 = s[k, 1] * u[2] - u[1]
         big = max(big, r0 * r0 + r1 * r1)
-    lam = sqrt_alpha * math.sqrt(big)
+    return mode_rate(sqrt_alpha * math.sqrt(big), u, np.max(np.abs(chi)), damping, d2, d1_min)
+
+
+@njit(cache=True)
+def mode_rate(lam: float, u: np.ndarray, chi_max: float, damping: float, d2: float, d1_min: float) -> float:
+    """``ActiveSfMObserver._fast_rate`` from ``lam = sqrt(alpha) sigma_max``: the fastest root of
+    ``z^2 + D1 z + lam^2`` (D1 = max(2 zeta lam, d1_min)) or d2, plus the bound ``2 |v| max|chi| + 2 |w|`` of f_chi."""
     D = max(2.0 * damping * lam, d1_min)
     disc = D * D - 4.0 * lam * lam
     root = 0.5 * (D + math.sqrt(disc)) if disc >= 0.0 else lam
-    linear = max(root, d2)
     v = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
     w = math.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5])
-    return linear + 2.0 * v * np.max(np.abs(chi)) + 2.0 * w
+    return max(root, d2) + 2.0 * v * chi_max + 2.0 * w
 
 
 @njit(cache=True)

@@ -15,10 +15,9 @@ import math
 import numpy as np
 from numba import njit
 
+from vsenvs.estimators.point_kernels import TINY2, mode_rate
+
 __all__ = ["radius_update_one"]
-
-_TINY2 = 1e-24
-
 
 @njit(cache=True)
 def _row(m: np.ndarray, v: np.ndarray, has_axis: bool) -> tuple[float, float, float]:
@@ -40,7 +39,7 @@ def _rhs(m: np.ndarray, u: np.ndarray, sh: np.ndarray, chi: float, has_axis: boo
     proj = r0 * st0 + r1 * st1 + r2 * st2
     sig2 = r0 * r0 + r1 * r1 + r2 * r2
     coef = 0.0
-    if sig2 > _TINY2:
+    if sig2 > TINY2:
         d1 = max(2.0 * damping * math.sqrt(alpha * sig2), d1_min)
         coef = (d1 - d2) * proj / sig2
     ds = np.empty(3)
@@ -54,13 +53,7 @@ def _rhs(m: np.ndarray, u: np.ndarray, sh: np.ndarray, chi: float, has_axis: boo
 def _fast_rate(m: np.ndarray, u: np.ndarray, chi: float, has_axis: bool, sqrt_alpha: float, damping: float,
                d2: float, d1_min: float) -> float:
     r0, r1, r2 = _row(m, u, has_axis)
-    lam = sqrt_alpha * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-    D = max(2.0 * damping * lam, d1_min)
-    disc = D * D - 4.0 * lam * lam
-    root = 0.5 * (D + math.sqrt(disc)) if disc >= 0.0 else lam
-    v = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-    w = math.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5])
-    return max(root, d2) + 2.0 * v * abs(chi) + 2.0 * w
+    return mode_rate(sqrt_alpha * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2), u, abs(chi), damping, d2, d1_min)
 
 
 @njit(cache=True)

@@ -7,7 +7,6 @@ Each function returns the per-call durations in seconds of ``n`` calls after one
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 import numpy as np
 
@@ -15,7 +14,7 @@ from vsenvs.camera import PinholeCamera
 from vsenvs.sim.robots import PANDA_HOME_Q, PandaRobot
 from vsenvs.sim.simulation import Simulation
 
-__all__ = ["time_step_simulation", "time_pybullet_jacobian", "time_render_targets", "bare_render_scene"]
+__all__ = ["time_step_simulation", "time_pybullet_jacobian", "time_render_targets"]
 
 
 def _timed(fn, n: int) -> np.ndarray:
@@ -45,18 +44,11 @@ def time_pybullet_jacobian(n: int = 500) -> np.ndarray:
         return _timed(lambda: sim.jacobian("panda", 8, [0.0, 0.0, 0.05], q_all), n)
 
 
-def bare_render_scene(camera: PinholeCamera, n_markers: int = 4) -> tuple[Simulation, Callable[[], object]]:
-    """A render-only scene of ``n_markers`` point markers (8 mm, 0.5 m ahead, the markers of the point
-    environments) and the call that renders it at the camera's image size; the caller closes the simulation."""
-    sim = Simulation(ground=False)
-    wMc = np.eye(4)
-    wP = np.column_stack([np.linspace(-0.05, 0.05, n_markers), np.zeros(n_markers), np.full(n_markers, 0.5)])
-    sim.add_points("markers", wP, radius=0.008)
-    return sim, lambda: sim.render(camera, wMc)
-
-
 def time_render_targets(camera: PinholeCamera, n: int = 200, n_markers: int = 4) -> np.ndarray:
-    """One eye-in-hand render of ``n_markers`` point markers alone, at the camera's image size."""
-    sim, render = bare_render_scene(camera, n_markers)
-    with sim:
-        return _timed(render, n)
+    """One eye-in-hand render of ``n_markers`` point markers alone (8 mm, 0.5 m ahead, the markers of the point
+    environments), at the camera's image size."""
+    with Simulation(ground=False) as sim:
+        wMc = np.eye(4)
+        wP = np.column_stack([np.linspace(-0.05, 0.05, n_markers), np.zeros(n_markers), np.full(n_markers, 0.5)])
+        sim.add_points("markers", wP, radius=0.008)
+        return _timed(lambda: sim.render(camera, wMc), n)

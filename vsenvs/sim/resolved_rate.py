@@ -1,8 +1,6 @@
 """Compiled kernels of the Panda's kinematic step (numba, ``cache=True``: compiled at the first call of a process,
 then loaded from the on-disk cache).
 
-* :func:`se3_exp`, :func:`se3_log`, :func:`rigid_between`: the SE(3) maps of :mod:`vsenvs.geometry` (same formulas,
-  Taylor series below 0.01 rad, axis from the symmetric part near pi), without argument checks;
 * :func:`panda_pose`, :func:`panda_pose_jacobian`: forward kinematics of a serial chain of revolute z joints given
   by its (7, 4, 4) joint origins and the link7 -> camera transform;
 * :func:`factorize`, :func:`solve`: damped least squares by a Cholesky factor of ``J J^T + lambda^2 I``, or, for a
@@ -21,12 +19,10 @@ import math
 import numpy as np
 from numba import njit
 
+from vsenvs.se3_kernels import mul4, mul4_into, rigid_between, se3_exp, se3_log
+
 __all__ = [
     "SV_EPS",
-    "se3_exp",
-    "se3_log",
-    "rigid_between",
-    "integrate_twists",
     "panda_pose",
     "panda_pose_jacobian",
     "masked_svd",
@@ -46,152 +42,7 @@ _MAX_SWEEPS = 40
 _PIVOT_REL = 1e-12
 
 
-# ===================================================================== SE(3)
-@njit(cache=True)
-def se3_exp(u: np.ndarray) -> np.ndarray:
-    """(4, 4) ``exp_se3(u)`` of a twist u (6,) = (v, w) (m, rad)."""
-    w0, w1, w2 = u[3], u[4], u[5]
-    th2 = w0 * w0 + w1 * w1 + w2 * w2
-    if th2 < 1e-4:
-        t4 = th2 * th2
-        a = 1.0 - th2 / 6.0 + t4 / 120.0
-        b = 0.5 - th2 / 24.0 + t4 / 720.0
-        c = 1.0 / 6.0 - th2 / 120.0 + t4 / 5040.0
-    else:
-        th = math.sqrt(th2)
-        a, b, c = math.sin(th) / th, (1.0 - math.cos(th)) / th2, (th - math.sin(th)) / (th2 * th)
-    W = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    M = np.eye(4)
-    for i in range(3):
-        for j in range(3):
-            W2ij = W[i, 0] * W[0, j] + W[i, 1] * W[1, j] + W[i, 2] * W[2, j]
-            M[i, j] += a * W[i, j] + b * W2ij
-    for i in range(3):
-        Wv = W[i, 0] * u[0] + W[i, 1] * u[1] + W[i, 2] * u[2]
-        W2v = 0.0
-        for k in range(3):
-            W2v += W[i, k] * (W[k, 0] * u[0] + W[k, 1] * u[1] + W[k, 2] * u[2])
-        M[i, 3] = u[i] + b * Wv + c * W2v
-    return M
-
-
-@njit(cache=True)
-def se3_log(M: np.ndarray) -> np.ndarray:
-    """(6,) twist ``(v, w)`` with ``se3_exp(log) = M``, rotation angle in [0, pi], for a rigid transform M (4, 4)."""
-    cos = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
-    cos = min(1.0, max(-1.0, cos))
-    a0 = 0.5 * (M[2, 1] - M[1, 2])
-    a1 = 0.5 * (M[0, 2] - M[2, 0])
-    a2 = 0.5 * (M[1, 0] - M[0, 1])
-    sin = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    th = math.atan2(sin, cos)
-    w = np.zeros(3)
-    if sin == 0.0 and cos > 0.0:
-        th = 0.0
-    elif th < 1e-6:
-        th = sin  # sin(theta) = theta to 1e-13: the axis from the skew part keeps tiny rotations exact
-        w[0], w[1], w[2] = a0, a1, a2
-    elif cos > -0.9:
-        f = th / sin
-        w[0], w[1], w[2] = a0 * f, a1 * f, a2 * f
-    else:
-        # Near pi, sin(theta) is small: read the axis from the symmetric part (1 - cos) n n^T.
-        k = 0
-        best = -1.0
-        for i in range(3):
-            d = M[i, i] - cos
-            if d > best:
-                best, k = d, i
-        n = np.empty(3)
-        for i in range(3):
-            n[i] = 0.5 * (M[i, k] + M[k, i]) - (cos if i == k else 0.0)
-        nn = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
-        sign = 1.0 if n[0] * a0 + n[1] * a1 + n[2] * a2 >= 0.0 else -1.0
-        for i in range(3):
-            w[i] = sign * th * n[i] / nn
-    th2 = th * th
-    if th2 < 1e-4:
-        kk = 1.0 / 12.0 + th2 / 720.0 + th2 * th2 / 30240.0
-    else:
-        half = 0.5 * th
-        kk = (1.0 - half * math.cos(half) / math.sin(half)) / th2
-    t0, t1, t2 = M[0, 3], M[1, 3], M[2, 3]
-    # W t and W (W t) with W = skew(w)
-    x0, x1, x2 = w[1] * t2 - w[2] * t1, w[2] * t0 - w[0] * t2, w[0] * t1 - w[1] * t0
-    y0, y1, y2 = w[1] * x2 - w[2] * x1, w[2] * x0 - w[0] * x2, w[0] * x1 - w[1] * x0
-    out = np.empty(6)
-    out[0] = t0 - 0.5 * x0 + kk * y0
-    out[1] = t1 - 0.5 * x1 + kk * y1
-    out[2] = t2 - 0.5 * x2 + kk * y2
-    out[3], out[4], out[5] = w[0], w[1], w[2]
-    return out
-
-
-@njit(cache=True)
-def _mul4(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A @ B of two (4, 4) homogeneous transforms (last row (0, 0, 0, 1))."""
-    C = np.zeros((4, 4))
-    for i in range(3):
-        for j in range(4):
-            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-        C[i, 3] += A[i, 3]
-    C[3, 3] = 1.0
-    return C
-
-
-@njit(cache=True)
-def rigid_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """(4, 4) ``inverse(A) @ B`` of two rigid transforms."""
-    C = np.zeros((4, 4))
-    for i in range(3):
-        for j in range(3):
-            C[i, j] = A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
-        C[i, 3] = A[0, i] * (B[0, 3] - A[0, 3]) + A[1, i] * (B[1, 3] - A[1, 3]) + A[2, i] * (B[2, 3] - A[2, 3])
-    C[3, 3] = 1.0
-    return C
-
-
-@njit(cache=True)
-def integrate_twists(wMc: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-    """Poses (B, 4, 4) after moving B frames wMc (B, 4, 4) with constant body twists u (B, 6) for dt seconds:
-    ``wMc exp(u dt)``, the rotation brought back onto SO(3) by one Newton step of the polar decomposition
-    ``R <- (R + R^-T) / 2`` (which takes a rotation that is orthonormal to 1e-12 to round-off)."""
-    B = wMc.shape[0]
-    out = np.empty((B, 4, 4))
-    for b in range(B):
-        M = _mul4(wMc[b], se3_exp(u[b] * dt))
-        c00 = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
-        c01 = M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]
-        c02 = M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]
-        c10 = M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]
-        c11 = M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]
-        c12 = M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]
-        c20 = M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]
-        c21 = M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]
-        c22 = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-        det = M[0, 0] * c00 + M[0, 1] * c01 + M[0, 2] * c02
-        C = ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))  # cofactors: R^-T = C / det
-        for i in range(3):
-            for j in range(3):
-                out[b, i, j] = 0.5 * (M[i, j] + C[i][j] / det)
-            out[b, i, 3] = M[i, 3]
-        out[b, 3, 0] = out[b, 3, 1] = out[b, 3, 2] = 0.0
-        out[b, 3, 3] = 1.0
-    return out
-
-
 # ===================================================================== kinematics
-@njit(cache=True)
-def _mul4_into(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
-    """C = A @ B for (4, 4) homogeneous transforms, C distinct from A and B."""
-    for i in range(3):
-        for j in range(4):
-            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-        C[i, 3] += A[i, 3]
-    C[3, 0] = C[3, 1] = C[3, 2] = 0.0
-    C[3, 3] = 1.0
-
-
 @njit(cache=True)
 def _chain(O: np.ndarray, tail: np.ndarray, q: np.ndarray, axes: np.ndarray, origins: np.ndarray) -> np.ndarray:
     """Camera pose (4, 4); fills the world joint axes (7, 3) and origins (7, 3)."""
@@ -207,13 +58,13 @@ def _chain(O: np.ndarray, tail: np.ndarray, q: np.ndarray, axes: np.ndarray, ori
             L[i, 1] = c * Ok[i, 1] - s * Ok[i, 0]
             L[i, 2] = Ok[i, 2]
             L[i, 3] = Ok[i, 3]
-        _mul4_into(T, L, T2)
+        mul4_into(T, L, T2)
         T, T2 = T2, T
         for i in range(3):
             axes[k, i] = T[i, 2]
             origins[k, i] = T[i, 3]
     M = np.empty((4, 4))
-    _mul4_into(T, tail, M)
+    mul4_into(T, tail, M)
     return M
 
 
@@ -479,7 +330,7 @@ def kinematic_step(O: np.ndarray, tail: np.ndarray, q0: np.ndarray, M0: np.ndarr
         err2 += d * d
         uu += u[i] * u[i]
     limited = math.sqrt(err2) > 1e-9 * max(1.0, math.sqrt(uu))
-    target = _mul4(M0, se3_exp(r_plan))
+    target = mul4(M0, se3_exp(r_plan))
     q1 = q0 + dq
     M1 = panda_pose(O, tail, q1)
     for _ in range(iterations):

@@ -54,6 +54,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_positive
 from vsenvs.geometry import check_pose, homogeneous, inverse, log_se3, rotation_about
+from vsenvs.se3_kernels import integrate_twists, rigid_between, se3_exp, se3_log
 from vsenvs.sim import resolved_rate as rr
 from vsenvs.sim.panda_kinematics import PandaKinematics
 from vsenvs.sim.simulation import Simulation
@@ -188,7 +189,7 @@ class FreeCamera:
 
     def _apply(self, u: np.ndarray, dt: float) -> TwistResult:
         """:meth:`apply_camera_twist` of a checked twist u (6,) float64 and dt > 0."""
-        self._wMc = rr.integrate_twists(self._wMc.reshape(1, 4, 4), u.reshape(1, 6), dt)[0]
+        self._wMc = integrate_twists(self._wMc.reshape(1, 4, 4), u.reshape(1, 6), dt)[0]
         self._qdot = u.copy()
         return TwistResult(applied=u.copy(), ratio=1.0, limited=False)
 
@@ -380,7 +381,7 @@ class PandaRobot:
             cut = bool(np.linalg.norm(u_plan - u) > 1e-9 * max(1.0, float(np.linalg.norm(u))))
             self._dynamic_step(q0, M0, u_plan, dt)
             self._read_state()
-            applied = rr.se3_log(rr.rigid_between(M0, self._wMc)) / dt
+            applied = se3_log(rigid_between(M0, self._wMc)) / dt
         self._qdot = (self._q - q0) / dt
         return TwistResult(applied=applied, ratio=_ratio(applied, u), limited=bool(cut))
 
@@ -393,7 +394,7 @@ class PandaRobot:
         self._sim.set_timestep(h)
         q, M, J = q0, M0, self._J
         for k in range(1, n + 1):
-            r = rr.se3_log(rr.rigid_between(M, M0 @ rr.se3_exp(u_plan * (k * h))))
+            r = se3_log(rigid_between(M, M0 @ se3_exp(u_plan * (k * h))))
             dq = self._plan(q, J, r, _VELOCITY_MARGIN * self.velocity_limits * h)
             self._sim.set_joint_velocity_motors(self._name, self._joints, dq / h, _PANDA_EFFORT)
             self._sim.step(1)
