@@ -12,6 +12,7 @@ from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, project_world_points
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
+from vsenvs.estimators.point_kernels import points_sigma_min
 
 __all__ = ["PointDepthEnv", "draw_initial_factor"]
 
@@ -36,15 +37,12 @@ def _depth_errors(chi_hat: np.ndarray, cP: np.ndarray, s: np.ndarray, v: np.ndar
     n = chi_hat.shape[0]
     chi, z_hat = np.empty(n), np.empty(n)
     total = centroid = 0.0
-    sigma = np.inf
     for k in range(n):
         chi[k] = 1.0 / cP[k, 2]
         total += abs((chi_hat[k] - chi[k]) / chi[k])
         z_hat[k] = 1.0 / chi_hat[k] if chi_hat[k] > 1e-6 else np.inf
         centroid += min(max(z_hat[k], 0.05), 10.0)
-        r0, r1 = s[2 * k] * v[2] - v[0], s[2 * k + 1] * v[2] - v[1]
-        sigma = min(sigma, r0 * r0 + r1 * r1)
-    return total / n, chi, z_hat, centroid / n, sigma
+    return total / n, chi, z_hat, centroid / n, points_sigma_min(s.reshape(n, 2), v)
 
 
 class PointDepthEnv(VisualServoEnv):
