@@ -13,7 +13,7 @@ import pytest
 
 import vsenvs  # noqa: F401  (registers the ids)
 from vsenvs.camera import PinholeCamera
-from vsenvs.envs.measure import project_world_points
+from vsenvs.envs.measure import measure_world_points, project_world_points
 from vsenvs.geometry import exp_se3
 
 
@@ -86,6 +86,11 @@ def test_compiled_projection_agrees_with_the_camera_model() -> None:
         np.testing.assert_allclose(uv, proj.pixels, atol=1e-9)
         expected = bool(np.all(cP[:, 2] > 0.0) and np.all(camera.in_image(proj.pixels, margin=2.0)))
         assert visible == expected
+        centroid = measure_world_points(camera, np.ascontiguousarray(wP), wMc, 0.0, rng, 2.0)[4]
+        if visible:
+            np.testing.assert_array_equal(centroid, np.add.reduce(xy, axis=0) / len(xy))  # the same sums
+        else:
+            assert np.all(np.isnan(centroid))
     # the same draws as a noisy projection by hand
     cP = np.array([[0.01, -0.02, 0.6], [0.05, 0.03, 0.7]])
     _, xy, uv, _ = project_world_points(camera, cP, np.eye(4), 0.5, np.random.default_rng(9), 2.0)

@@ -27,7 +27,7 @@ from vsenvs.sim import (
     TwistResult,
     make_robot,
 )
-from vsenvs.sim.resolved_rate import dls, factorize, masked_svd, solve
+from vsenvs.sim.resolved_rate import dls, factorize, kinematic_step, masked_svd, solve
 
 DT = 0.05
 TWISTS = {
@@ -321,6 +321,28 @@ def test_reset_is_exact_and_runs_are_bit_identical(arm: PandaRobot) -> None:
     for Ma, Mb in zip(a, b):
         np.testing.assert_array_equal(Ma, Mb)
     np.testing.assert_array_equal(arm.reset(), arm.reset())
+
+
+def test_in_place_kinematic_step_equals_the_pure_one(arm: PandaRobot) -> None:
+    """The step the arm runs (state overwritten in place) is the tested pure kernel, bit for bit, and leaves no
+    alias between the returned twist and the arm's state."""
+    rng = np.random.default_rng(11)
+    arm.reset(q=CONFIGS[1])
+    kin = arm._kinematics
+    for u in rng.uniform(-0.3, 0.3, (40, 6)):
+        q0, M0, J0 = arm.joint_positions, arm.camera_pose(), arm.camera_jacobian()
+        q1, M1, J1, applied, limited = kinematic_step(
+            kin.origins, kin.tail, q0, M0, J0, u, DT, arm.velocity_limits, 0.95, arm.lower, arm.upper,
+            arm.damping, arm.manipulability_threshold, arm.corrector_iterations)
+        res = arm.apply_camera_twist(u, DT)
+        np.testing.assert_array_equal(arm.joint_positions, q1)
+        np.testing.assert_array_equal(arm.camera_pose(), M1)
+        np.testing.assert_array_equal(arm.camera_jacobian(), J1)
+        np.testing.assert_array_equal(arm.joint_velocities, (q1 - q0) / DT)
+        np.testing.assert_array_equal(res.applied, applied)
+        assert res.limited == limited
+        res.applied[:] = 0.0  # the caller's copy
+        assert np.array_equal(arm.camera_pose(), M1)
 
 
 def test_reset_to_a_camera_pose(arm: PandaRobot) -> None:

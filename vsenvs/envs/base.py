@@ -40,7 +40,7 @@ MEASUREMENTS = ("projection", "image")
 CONTROL_MODES = ("kinematic", "dynamic")
 
 
-@dataclass
+@dataclass(slots=True)
 class Measurement:
     """One measurement of the features at the current camera pose.
 
@@ -237,7 +237,7 @@ class VisualServoEnv(gym.Env):
         Returns the twist actually applied and the measurement. Environments whose sensors run faster than the
         control period (the IMU of VisualInertialCalib) override this.
         """
-        applied = self.robot._apply(twist, self.dt).applied  # the twist of a checked action
+        applied = self.robot._apply(twist, self.dt)[0]  # the twist of a checked action
         meas = self._measure()
         if meas.visible:
             self._update_observer(meas, applied)

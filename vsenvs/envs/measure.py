@@ -12,7 +12,7 @@ from numba import njit
 
 from vsenvs.camera import PinholeCamera
 
-__all__ = ["project_points", "project_world_points", "detect_markers", "marker_mask"]
+__all__ = ["project_points", "project_world_points", "measure_world_points", "detect_markers", "marker_mask"]
 
 
 def project_points(camera: PinholeCamera, cP: np.ndarray, noise_px: float, rng: np.random.Generator,
@@ -42,6 +42,14 @@ def project_world_points(camera: PinholeCamera, wP: np.ndarray, wMc: np.ndarray,
     Returns ``(cP (N, 3), xy (N, 2), uv (N, 2), visible)``; cP are the true camera-frame points (m), xy and uv
     include the noise, NaN for a point at or behind the camera.
     """
+    return measure_world_points(camera, wP, wMc, noise_px, rng, margin)[:4]
+
+
+def measure_world_points(camera: PinholeCamera, wP: np.ndarray, wMc: np.ndarray, noise_px: float,
+                         rng: np.random.Generator, margin: float
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, np.ndarray]:
+    """:func:`project_world_points` and the centroid (2,) of the measured normalized points (NaN when a point is
+    not visible): ``(cP, xy, uv, visible, centroid)``, in one compiled pass."""
     noise = rng.normal(0.0, noise_px, size=(wP.shape[0], 2)) if noise_px > 0.0 else _NO_NOISE
     return _project(wP, wMc, camera.focal, camera.principal_point, noise, -0.5 + margin,
                     camera.width - 0.5 - margin, camera.height - 0.5 - margin)
@@ -53,9 +61,11 @@ _NO_NOISE = np.zeros((0, 2))
 
 @njit(cache=True)
 def _project(wP: np.ndarray, wMc: np.ndarray, focal: np.ndarray, centre: np.ndarray, noise: np.ndarray,
-             low: float, high_u: float, high_v: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+             low: float, high_u: float, high_v: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, np.ndarray]:
     n = wP.shape[0]
     cP, xy, uv = np.empty((n, 3)), np.empty((n, 2)), np.empty((n, 2))
+    centroid = np.zeros(2)
     noisy = noise.shape[0] == n
     visible = True
     for k in range(n):
@@ -77,7 +87,11 @@ def _project(wP: np.ndarray, wMc: np.ndarray, focal: np.ndarray, centre: np.ndar
             visible = False
         uv[k, 0], uv[k, 1] = u, v
         xy[k, 0], xy[k, 1] = (u - centre[0]) / focal[0], (v - centre[1]) / focal[1]
-    return cP, xy, uv, visible
+        centroid[0] += xy[k, 0]
+        centroid[1] += xy[k, 1]
+    for i in range(2):
+        centroid[i] = centroid[i] / n if visible else np.nan
+    return cP, xy, uv, visible, centroid
 
 
 def marker_mask(rgb: np.ndarray, color: tuple[float, float, float]) -> np.ndarray:

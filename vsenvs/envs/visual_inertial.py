@@ -205,17 +205,17 @@ class VisualInertialCalibEnv(VisualServoEnv):
         for j in range(n):
             u_mid = self._u_prev + (u_new - self._u_prev) * ((j + 0.5) / n)
             wMc0 = self.robot.camera_pose()
-            result = self.robot._apply(u_mid, h)  # u_mid is a mean of checked twists
-            applied += result.applied / n
+            realised = self.robot._apply(u_mid, h)[0]  # u_mid is a mean of checked twists
+            applied += realised / n
             # The true motion: the realised twist is constant within a sub-step, so the velocity change from the
             # previous sub-step is the sample's (mean) acceleration; the IMU is sampled at the middle of the
             # sub-step, as the observer's midpoint prediction assumes. Using the realised twists (not the
             # commanded ramp) keeps the readings true when the arm cannot follow the command.
-            u_dot = (result.applied - self._applied_prev) / h
-            self._applied_prev = result.applied
+            u_dot = (realised - self._applied_prev) / h
+            self._applied_prev = realised
             wMc1 = self.robot.camera_pose()
             wMc_mid = _midpose(wMc0, wMc1)
-            reading = self.imu._measure(*_body_motion(wMc_mid, result.applied, u_dot, cMb))
+            reading = self.imu._measure(*_body_motion(wMc_mid, realised, u_dot, cMb))
             readings += np.concatenate([reading.gyro, reading.accel]) / n
             if j < n - 1:
                 self.observer._update(None, reading.gyro, reading.accel, h)

@@ -197,24 +197,26 @@ class ActiveSfMObserver:
         """
         self._require_chi()
         s1 = self.model.check_measurement(measurement, "measurement")
-        return self._update(s1, as_array("velocity", velocity, (6,)), check_positive("dt", dt))
+        self._update(s1, as_array("velocity", velocity, (6,)), check_positive("dt", dt))
+        return self._chi.copy()
 
-    def _update(self, s1: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """:meth:`update` with checked arguments: s1 in the model's measurement layout, u (6,), dt > 0."""
+    def _update(self, s1: np.ndarray, u: np.ndarray, dt: float) -> None:
+        """:meth:`update` with checked arguments (s1 in the model's measurement layout, u (6,), dt > 0), without
+        the returned copy of the estimate."""
         chi = self._chi
         if self._s_prev is None or self._s_hat is None:
             self._s_prev = s1.copy()
             self._s_hat = self.model._feature(s1)
             self._sigma_min = self.model._sigma_min(s1, u[:3])
             self.substeps = 0
-            return chi.copy()
+            return
         s0 = self._s_prev
         if self._H_fixed is None and self.model.has_compiled_update:
             self.substeps, self._sigma_min = self.model._update_in_place(
                 s0, s1, u, self._s_hat, chi, dt, (self.alpha, self.damping, self.d2, self.d1_min), self.max_step,
                 self.max_substeps, _RATE_STEP)
             self._s_prev = s1.copy()
-            return chi.copy()
+            return
         fast = max(self._fast_rate(s0, u, chi), self._fast_rate(s1, u, chi))
         n = max(math.ceil(dt * fast / _RATE_STEP), math.ceil(dt / self.max_step), 1)
         n = min(n, self.max_substeps)
@@ -240,4 +242,3 @@ class ActiveSfMObserver:
         self._s_prev = s1.copy()
         self._sigma_min = self.model._sigma_min(s1, u[:3])
         self.substeps = n
-        return chi.copy()

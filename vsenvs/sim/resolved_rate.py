@@ -33,6 +33,7 @@ __all__ = [
     "damping2",
     "plan",
     "kinematic_step",
+    "kinematic_step_into",
     "reaches",
 ]
 
@@ -353,6 +354,26 @@ def kinematic_step(O: np.ndarray, tail: np.ndarray, q0: np.ndarray, M0: np.ndarr
     M1, J1 = panda_pose_jacobian(O, tail, q1)
     applied = se3_log(rigid_between(M0, M1)) / dt
     return q1, M1, J1, applied, limited
+
+
+@njit(cache=True)
+def kinematic_step_into(O: np.ndarray, tail: np.ndarray, q: np.ndarray, M: np.ndarray, J: np.ndarray,
+                        qdot: np.ndarray, u: np.ndarray, dt: float, velocity_limits: np.ndarray,
+                        velocity_margin: float, lower: np.ndarray, upper: np.ndarray, damping: float,
+                        threshold: float, iterations: int) -> tuple[np.ndarray, bool]:
+    """:func:`kinematic_step` that overwrites the state in place: q (n,), M (4, 4) and J (6, n) go from the start
+    to the end of the step, qdot (n,) receives ``(q1 - q0) / dt``.
+
+    Returns ``(applied (6,), limited)``. (One call from Python boxes one array instead of four.)
+    """
+    q1, M1, J1, applied, limited = kinematic_step(O, tail, q, M, J, u, dt, velocity_limits, velocity_margin,
+                                                  lower, upper, damping, threshold, iterations)
+    for k in range(q.shape[0]):
+        qdot[k] = (q1[k] - q[k]) / dt
+        q[k] = q1[k]
+    M[:, :] = M1
+    J[:, :] = J1
+    return applied, limited
 
 
 @njit(cache=True)

@@ -185,13 +185,16 @@ class FreeCamera:
 
     def apply_camera_twist(self, u: np.ndarray, dt: float) -> TwistResult:
         """Move with the constant twist ``u`` (camera frame) for ``dt`` s exactly; applied == u, ratio 1."""
-        return self._apply(*_check_twist(u, dt))
+        u, dt = _check_twist(u, dt)
+        applied, limited = self._apply(u, dt)
+        return TwistResult(applied=applied, ratio=1.0, limited=limited)
 
-    def _apply(self, u: np.ndarray, dt: float) -> TwistResult:
-        """:meth:`apply_camera_twist` of a checked twist u (6,) float64 and dt > 0."""
+    def _apply(self, u: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
+        """The core of :meth:`apply_camera_twist` for a checked twist u (6,) float64 and dt > 0:
+        ``(applied (6,), limited)``."""
         self._wMc = integrate_twists(self._wMc.reshape(1, 4, 4), u.reshape(1, 6), dt)[0]
         self._qdot = u.copy()
-        return TwistResult(applied=u.copy(), ratio=1.0, limited=False)
+        return u.copy(), False
 
 
 class PandaRobot:
@@ -364,26 +367,30 @@ class PandaRobot:
 
     def apply_camera_twist(self, u: np.ndarray, dt: float) -> TwistResult:
         """Move the camera with twist ``u`` (6,) (camera frame, (v, w), m/s and rad/s) for ``dt`` seconds."""
-        return self._apply(*_check_twist(u, dt))
+        u, dt = _check_twist(u, dt)
+        applied, limited = self._apply(u, dt)
+        return TwistResult(applied=applied, ratio=_ratio(applied, u), limited=limited)
 
-    def _apply(self, u: np.ndarray, dt: float) -> TwistResult:
-        """:meth:`apply_camera_twist` of a checked twist u (6,) float64 and dt > 0."""
-        q0, M0 = self._q, self._wMc
+    def _apply(self, u: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
+        """The core of :meth:`apply_camera_twist` for a checked twist u (6,) float64 and dt > 0:
+        ``(applied (6,), limited)``. In kinematic mode one compiled call updates the joints, the pose, the
+        Jacobian and the joint velocities in place."""
         if self.control_mode == "kinematic":
             kin = self._kinematics
-            self._q, self._wMc, self._J, applied, cut = rr.kinematic_step(
-                kin.origins, kin.tail, q0, M0, self._J, u, dt, self.velocity_limits, _VELOCITY_MARGIN,
-                self.lower, self.upper, self.damping, self.manipulability_threshold, self.corrector_iterations)
+            applied, cut = rr.kinematic_step_into(
+                kin.origins, kin.tail, self._q, self._wMc, self._J, self._qdot, u, dt, self.velocity_limits,
+                _VELOCITY_MARGIN, self.lower, self.upper, self.damping, self.manipulability_threshold,
+                self.corrector_iterations)
             self._visuals_stale = True
-        else:
-            dq = self._plan(q0, self._J, u * dt, _VELOCITY_MARGIN * self.velocity_limits * dt)
-            u_plan = self._J @ dq / dt
-            cut = bool(np.linalg.norm(u_plan - u) > 1e-9 * max(1.0, float(np.linalg.norm(u))))
-            self._dynamic_step(q0, M0, u_plan, dt)
-            self._read_state()
-            applied = se3_log(rigid_between(M0, self._wMc)) / dt
+            return applied, cut
+        q0, M0 = self._q, self._wMc
+        dq = self._plan(q0, self._J, u * dt, _VELOCITY_MARGIN * self.velocity_limits * dt)
+        u_plan = self._J @ dq / dt
+        cut = bool(np.linalg.norm(u_plan - u) > 1e-9 * max(1.0, float(np.linalg.norm(u))))
+        self._dynamic_step(q0, M0, u_plan, dt)
+        self._read_state()
         self._qdot = (self._q - q0) / dt
-        return TwistResult(applied=applied, ratio=_ratio(applied, u), limited=bool(cut))
+        return se3_log(rigid_between(M0, self._wMc)) / dt, cut
 
     def _dynamic_step(self, q0: np.ndarray, M0: np.ndarray, u_plan: np.ndarray, dt: float) -> None:
         """Resolved-rate control at the physics rate: before each sub-step, the velocity motors receive the joint

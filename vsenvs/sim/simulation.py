@@ -622,7 +622,9 @@ class Simulation:
         return self._projection_cache[camera]
 
     def _raw_render(self, client: int, camera: PinholeCamera, wMc: np.ndarray, ambient: float, diffuse: float,
-                    segmentation: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+                    segmentation: bool) -> tuple[np.ndarray, object, np.ndarray | None]:
+        """``(rgb (H, W, 3) uint8, depth buffer as PyBullet returns it (H * W values in [0, 1]), segmentation
+        (H, W) or None)``; the depth buffer is converted only by the callers that use it."""
         W, H = camera.width, camera.height
         view = gl_view_matrix(wMc)  # wMc was checked by the caller
         light = (-wMc[:3, 2]).tolist()
@@ -632,9 +634,8 @@ class Simulation:
             lightDiffuseCoeff=diffuse, lightSpecularCoeff=0.0, renderer=p.ER_TINY_RENDERER, flags=flags,
             physicsClientId=client)
         rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(H, W, 4), cv2.COLOR_RGBA2RGB)
-        d = np.asarray(depth, dtype=np.float64).reshape(H, W)
         s = np.asarray(seg).reshape(H, W) if segmentation else None
-        return rgb, d, s
+        return rgb, depth, s
 
     def render(self, camera: PinholeCamera, wMc: np.ndarray,
                depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
@@ -667,6 +668,7 @@ class Simulation:
         rgb, d, _ = self._raw_render(self._render, camera, wMc, self.ambient, self.diffuse, segmentation=False)
         if not depth:
             return rgb
+        d = np.asarray(d, dtype=np.float64).reshape(camera.height, camera.width)
         Z = np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
         return rgb, Z
 
@@ -694,5 +696,6 @@ class Simulation:
         M = look_at(_EXTERNAL_EYE, _EXTERNAL_TARGET) if wMc_view is None else check_pose("wMc_view", wMc_view)
         rgb_a, d_a, seg_a = self._raw_render(self._physics, camera, M, 0.6, 0.4, segmentation=True)
         rgb_t, d_t, seg_t = self._raw_render(self._render, camera, M, 0.6, 0.4, segmentation=True)
+        d_a, d_t = (np.asarray(d, dtype=np.float64).reshape(height, width) for d in (d_a, d_t))
         use_t = (seg_t >= 0) & ((seg_a < 0) | (d_t < d_a))
         return np.where(use_t[:, :, None], rgb_t, rgb_a)
