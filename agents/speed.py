@@ -3,6 +3,8 @@
 Every configuration (environment x ``robot`` x ``obs_mode``, the references, the bare simulator operations) is
 measured in each of ``repeats`` rounds, the rounds interleaving all configurations, and the median over rounds is
 reported: a machine that slows down for a while slows every configuration alike, so the ratios stay meaningful.
+Each ratio between two rows (an environment over PandaReach-v3, the batched vector env over SyncVectorEnv) is the
+median over rounds of the ratio measured within one round.
 
 References: gymnasium's ``Pendulum-v1`` and, when panda-gym is installed, ``PandaReach-v3`` (random actions).
 Bare operations: a PyBullet ``stepSimulation`` of a scene with the Panda, a ``calculateJacobian`` of the Panda,
@@ -185,7 +187,7 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
         n = config.num_envs
         key_b = f"{env_id} make_vec num_envs={n} robot=free"
         key_s = f"{env_id} SyncVectorEnv num_envs={n} robot=free"
-        runners[key_b] = _vector_runner(lambda e=env_id, n=n: make_vec(e, num_envs=n, robot="free"), 50,
+        runners[key_b] = _vector_runner(lambda e=env_id, n=n: make_vec(e, num_envs=n, robot="free"), 200,
                                         config.seed)
         runners[key_s] = _vector_runner(
             lambda e=env_id, n=n: gym.vector.SyncVectorEnv([lambda: gym.make(e, robot="free")] * n), 5, config.seed)
@@ -222,12 +224,12 @@ def _machine() -> dict[str, Any]:
 
 def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
     out: dict[str, float] = {}
-    ref = results.get("PandaReach-v3", {}).get("median")
+    ref = results.get("PandaReach-v3", {}).get("rates")
     for key, row in results.items():
         if row["kind"] != "env":
             continue
         if ref and row["obs_mode"] == "features":
-            out[f"{key} / PandaReach-v3"] = row["median"] / ref
+            out[f"{key} / PandaReach-v3"] = _round_ratio(row["rates"], ref)
         if "paired_ratio_median" in row:
             # The cost of a step over that of the bare render timed after each step: per call (medians, resets
             # excluded), and per second of throughput (resets and every slow call included).
@@ -237,8 +239,14 @@ def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
         if row["kind"] == "vector" and "make_vec" in key:
             sync = key.replace("make_vec", "SyncVectorEnv")
             if sync in results:
-                out[f"{key} / SyncVectorEnv"] = row["median"] / results[sync]["median"]
+                out[f"{key} / SyncVectorEnv"] = _round_ratio(row["rates"], results[sync]["rates"])
     return out
+
+
+def _round_ratio(rates: list[float], reference: list[float]) -> float:
+    """Median over rounds of the ratio of two rates measured in the same round (seconds apart, so that a slow
+    spell of the machine slows both)."""
+    return float(np.median(np.asarray(rates) / np.asarray(reference)))
 
 
 def format_table(report: dict[str, Any]) -> str:

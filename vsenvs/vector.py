@@ -40,7 +40,7 @@ from vsenvs.envs.ibvs_reach import (
     draw_cMo,
     draw_common_initial_chi,
 )
-from vsenvs.envs.measure import project_points
+from vsenvs.envs.measure import measure_world_points, project_batch_into
 from vsenvs.envs.observers import DEFAULT_POINT_ALPHA
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
 from vsenvs.estimators.active_sfm import _RATE_STEP, ActiveSfMObserver
@@ -52,6 +52,7 @@ __all__ = ["make_vec", "BatchedPointDepthEnv", "to_sb3", "SUPPORTED_ENV_IDS"]
 
 SUPPORTED_ENV_IDS = ("vsenvs/PointDepth-v0", "vsenvs/IBVSReach-v0", "vsenvs/ActiveIBVS-v0")
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+_NO_NOISE = np.zeros((0, 1, 2))
 _INFO_KEYS = ("estimation_error", "sigma_min", "is_success", "visible", "time", "task_error")
 
 
@@ -115,6 +116,7 @@ class BatchedPointDepthEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * B
         self._wMc = np.repeat(DEFAULT_CAMERA_POSE[None], B, axis=0)
         self._wP = np.zeros((B, N, 3))
+        self._cP = np.zeros((B, N, 3))  # true camera-frame points of the current poses (see _measure)
         self._s = np.zeros((B, N, 2))
         self._visible = np.ones(B, dtype=bool)
         self._chi = np.ones((B, N))
@@ -152,11 +154,12 @@ class BatchedPointDepthEnv(VectorEnv):
             cP = np.column_stack([xy * Z[:, None], Z])
             self._wP[i] = (wMc[:3, :3] @ cP.T).T + wMc[:3, 3]
         self._wMc[i] = wMc
-        cPm = (self._wP[i] - wMc[:3, 3]) @ wMc[:3, :3]
-        xy_m, _, visible = project_points(self.camera, cPm, self._proto.pixel_noise, rng, self._proto.border_margin)
+        cPm, xy_m, _, visible, _ = measure_world_points(self.camera, self._wP[i], wMc, self._proto.pixel_noise, rng,
+                                                         self._proto.border_margin)
+        self._cP[i] = cPm
         self._s[i] = xy_m
         self._visible[i] = visible
-        chi = 1.0 / cPm[:, 2]
+        chi = 1.0 / ((self._wP[i] - wMc[:3, 3]) @ wMc[:3, :3])[:, 2]  # as PointDepthEnv._reset_observer
         self._chi[i] = draw_common_initial_chi(rng, chi) if self._reach else chi * draw_initial_factor(rng, n)
         self._s_prev[i] = xy_m
         self._s_hat[i] = xy_m.reshape(-1)
@@ -190,41 +193,28 @@ class BatchedPointDepthEnv(VectorEnv):
             self._observer_params = (obs.alpha, obs.damping, obs.d2, obs.d1_min, obs.max_step, obs.max_substeps)
         return self._observer_params
 
-    def _update_observer(self, active: np.ndarray, s1: np.ndarray, u: np.ndarray) -> None:
-        """RK4 sub-steps of :class:`~vsenvs.estimators.active_sfm.ActiveSfMObserver` for the copies in ``active``."""
+    def _update_observer(self, active: np.ndarray) -> None:
+        """RK4 sub-steps of :class:`~vsenvs.estimators.active_sfm.ActiveSfMObserver` for the copies in ``active``,
+        from the previous measurement to ``self._s`` under ``self._twist`` (in place)."""
         alpha, damping, d2, d1_min, max_step, max_sub = self._observer_settings()
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            return
-        s_hat, chi, _, _ = self._model._batched_update(
-            self._s_prev[idx], np.ascontiguousarray(s1[idx]), np.ascontiguousarray(u[idx]), self._s_hat[idx],
-            self._chi[idx], self.dt, (alpha, damping, d2, d1_min), max_step, max_sub, _RATE_STEP)
-        self._s_hat[idx], self._chi[idx] = s_hat, chi
-        self._s_prev[idx] = s1[idx]
-
-    def _points_camera(self) -> np.ndarray:
-        R, t = self._wMc[:, :3, :3], self._wMc[:, :3, 3]
-        return (self._wP - t[:, None, :]) @ R
+        self._model._batched_update(self._s_prev, self._s, self._twist, self._s_hat, self._chi, active, self.dt,
+                                    (alpha, damping, d2, d1_min), max_step, max_sub, _RATE_STEP)
+        self._s_prev[active] = self._s[active]
 
     def _measure(self, copies: np.ndarray) -> None:
-        cam = self.camera
-        cP = self._points_camera()[copies]
-        Z = cP[..., 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            safe = np.where(Z > 0.0, Z, np.nan)
-            xy = cP[..., :2] / safe[..., None]
-        uv = np.stack([cam.cx + cam.fx * xy[..., 0], cam.cy + cam.fy * xy[..., 1]], axis=-1)
-        noise = self._proto.pixel_noise
-        if noise > 0.0:
-            for k, i in enumerate(np.flatnonzero(copies)):
-                uv[k] = uv[k] + self._rngs[i].normal(0.0, noise, size=uv[k].shape)
+        """Project every copy's points (the true camera-frame points ``self._cP`` of all copies) and measure the
+        copies in ``copies`` (``self._s``, ``self._visible``): the compiled projection of the single environment,
+        one pose after the other, with each copy's pixel noise drawn from its own generator."""
+        cam, B, N = self.camera, self.num_envs, self.n_points
+        noise_px = self._proto.pixel_noise
+        noise = _NO_NOISE
+        if noise_px > 0.0:
+            noise = np.zeros((B, N, 2))
+            for i in np.flatnonzero(copies):
+                noise[i] = self._rngs[i].normal(0.0, noise_px, size=(N, 2))
         m = self._proto.border_margin
-        u_, v_ = uv[..., 0], uv[..., 1]
-        with np.errstate(invalid="ignore"):
-            inside = ((u_ >= -0.5 + m) & (u_ <= cam.width - 0.5 - m) & (v_ >= -0.5 + m)
-                      & (v_ <= cam.height - 0.5 - m))
-        self._visible[copies] = np.all(Z > 0.0, axis=1) & np.all(inside, axis=1)
-        self._s[copies] = np.stack([(uv[..., 0] - cam.cx) / cam.fx, (uv[..., 1] - cam.cy) / cam.fy], axis=-1)
+        project_batch_into(self._wP, self._wMc, copies, cam.focal, cam.principal_point, noise, -0.5 + m,
+                           cam.width - 0.5 - m, cam.height - 0.5 - m, self._cP, self._s, self._visible)
 
     def step(self, actions: np.ndarray):
         a = np.asarray(actions, dtype=np.float64)
@@ -253,7 +243,7 @@ class BatchedPointDepthEnv(VectorEnv):
         self._twist[go] = u[go]
         self._t[go] += self.dt
         self._measure(go)
-        self._update_observer(go & self._visible, self._s, self._twist)
+        self._update_observer(go & self._visible)
         err, sigma = self._estimation()
         task = self._task_error()
         w = self.weights
@@ -288,7 +278,7 @@ class BatchedPointDepthEnv(VectorEnv):
         return obs, rewards, terminated, truncated, infos
 
     def _estimation(self) -> tuple[np.ndarray, np.ndarray]:
-        chi = 1.0 / self._points_camera()[..., 2]
+        chi = 1.0 / self._cP[..., 2]
         err = np.mean(np.abs(self._chi - chi) / chi, axis=1)
         r = self._s * self._twist[:, None, 2:3] - self._twist[:, None, :2]
         sigma = np.where(self._visible, np.min(np.sum(r * r, axis=2), axis=1), 0.0)
@@ -298,7 +288,7 @@ class BatchedPointDepthEnv(VectorEnv):
         """||s - s*|| on the true (noise-free) projection, as IBVSReachEnv._task; 0 for estimation-only envs."""
         if not self._reach:
             return np.zeros(self.num_envs)
-        cP = self._points_camera()
+        cP = self._cP
         Z = cP[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             xy = cP[..., :2] / np.where(Z > 0.0, Z, np.nan)[..., None]

@@ -157,3 +157,18 @@ def test_bad_pose_option_raises() -> None:
     with pytest.raises(ValueError, match="cMo"):
         env.reset(seed=0, options={"cMo": bad})
     env.close()
+
+
+def test_initial_factor_is_log_uniform_on_both_sides_with_the_documented_draws() -> None:
+    from vsenvs.envs.point_depth import draw_initial_factor
+
+    for seed in range(50):
+        rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+        f = draw_initial_factor(rng, 5)
+        mag = np.exp(ref.uniform(np.log(1.25), np.log(2.0), size=5))
+        np.testing.assert_array_equal(f, mag ** ref.choice(np.array([-1.0, 1.0]), size=5))
+        assert rng.random() == ref.random()  # the same amount of the stream used
+    f = draw_initial_factor(np.random.default_rng(0), 20000)
+    logf = np.log(f)
+    assert np.all((np.abs(logf) >= np.log(1.25) - 1e-12) & (np.abs(logf) <= np.log(2.0) + 1e-12))
+    assert abs(np.mean(f > 1.0) - 0.5) < 0.02

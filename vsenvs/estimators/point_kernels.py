@@ -146,19 +146,19 @@ def points_update_one(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.n
 
 @njit(cache=True)
 def points_update(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
-                  alpha: float, damping: float, d2: float, d1_min: float, dt: float, max_step: float,
-                  max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`points_update_one` of B observers: s0, s1 (B, N, 2), u (B, 6), s_hat (B, 2N), chi (B, N).
+                  active: np.ndarray, alpha: float, damping: float, d2: float, d1_min: float, dt: float,
+                  max_step: float, max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`points_update_one` of the B observers marked in ``active`` (B,), in place: s0, s1 (B, N, 2),
+    u (B, 6), s_hat (B, 2N), chi (B, N); the other rows are left unchanged.
 
     Returns:
-        ``(s_hat (B, 2N), chi (B, N), substeps (B,), sigma_min (B,))`` at the end of the interval (new arrays).
+        ``(substeps (B,), sigma_min (B,))``, 0 for the rows not updated.
     """
     B = s0.shape[0]
-    out_s = s_hat.copy()
-    out_c = chi.copy()
-    steps = np.empty(B, dtype=np.int64)
-    sig_min = np.empty(B)
+    steps = np.zeros(B, dtype=np.int64)
+    sig_min = np.zeros(B)
     for b in range(B):
-        steps[b], sig_min[b] = points_update_one(s0[b], s1[b], u[b], out_s[b], out_c[b], alpha, damping, d2,
-                                                 d1_min, dt, max_step, max_substeps, rate_step)
-    return out_s, out_c, steps, sig_min
+        if active[b]:
+            steps[b], sig_min[b] = points_update_one(s0[b], s1[b], u[b], s_hat[b], chi[b], alpha, damping, d2,
+                                                     d1_min, dt, max_step, max_substeps, rate_step)
+    return steps, sig_min

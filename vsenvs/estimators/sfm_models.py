@@ -439,15 +439,13 @@ class PerspectivePointsModel(SfMModel):
                                  rate_step)
 
     def _batched_update(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
-                        dt: float, gains: tuple[float, float, float, float], max_step: float, max_substeps: int,
-                        rate_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The whole observer update with the assigned gain for B observers at once (compiled).
-
-        s0, s1: (B, N, 2); u: (B, 6); s_hat: (B, 2N); chi: (B, N). Returns ``(s_hat, chi, substeps (B,),
-        sigma_min (B,))`` (:func:`~vsenvs.estimators.point_kernels.points_update`).
-        """
+                        active: np.ndarray, dt: float, gains: tuple[float, float, float, float], max_step: float,
+                        max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray]:
+        """The whole observer update with the assigned gain for the B observers marked in ``active`` (B,), in
+        place (compiled). s0, s1: (B, N, 2); u: (B, 6); s_hat: (B, 2N); chi: (B, N). Returns ``(substeps (B,),
+        sigma_min (B,))`` (:func:`~vsenvs.estimators.point_kernels.points_update`)."""
         alpha, damping, d2, d1_min = gains
-        return points_update(s0, s1, u, s_hat, chi, alpha, damping, d2, d1_min, dt, max_step, max_substeps,
+        return points_update(s0, s1, u, s_hat, chi, active, alpha, damping, d2, d1_min, dt, max_step, max_substeps,
                              rate_step)
 
     def _sigma_min_grad(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:
