@@ -126,6 +126,41 @@ def test_ellipse_in_image_is_the_bounding_box_test() -> None:
     assert not ellipse_in_image(shifted, cam, 2.0)
 
 
+def test_compiled_sphere_measurement_equals_the_feature_functions() -> None:
+    """The step's closed-form ellipse is the conic's (project_sphere), its visibility the bounding-box test and its
+    s the recovery of sphere_feature_from_ellipse, including behind-the-camera spheres and degenerate ellipses."""
+    from vsenvs.envs.sphere_radius import _ellipse_measure, _sphere_view
+    from vsenvs.features import sphere_feature_from_ellipse
+    from vsenvs.geometry import exp_se3
+
+    rng = np.random.default_rng(4)
+    camera = PinholeCamera.default().scaled(width=160, height=120)
+    bounds = (camera.focal, camera.principal_point, -0.5 + 2.0, camera.width - 2.5, camera.height - 2.5)
+    seen = 0
+    for _ in range(300):
+        wMc = exp_se3(rng.normal(0.0, 0.4, 6))
+        c = np.array([*rng.uniform(-0.3, 0.3, 2), rng.uniform(-0.2, 1.2)])
+        R = rng.uniform(0.02, 0.1)
+        wC = wMc[:3, :3] @ c + wMc[:3, 3]
+        c_k, ellipse, in_front = _sphere_view(wC, wMc, R)
+        np.testing.assert_allclose(c_k, c, atol=1e-13)
+        assert in_front == (c[2] > R)
+        if not in_front:
+            assert np.all(np.isnan(ellipse))
+            continue
+        np.testing.assert_allclose(ellipse, project_sphere(c, R).s, rtol=1e-11, atol=1e-14)
+        visible, ok, s = _ellipse_measure(ellipse, *bounds)
+        assert ok and visible == ellipse_in_image(ellipse, camera, 2.0)
+        np.testing.assert_allclose(s, sphere_feature_from_ellipse(ellipse), rtol=1e-13)
+        np.testing.assert_allclose(s, c / R, rtol=1e-9)
+        seen += visible
+    assert seen > 20
+    for bad in ([0.1, 0.0, -1e-3, 0.0, 1e-3], [0.0, 0.1, 1e-3, 2e-3, 1e-3]):  # not positive definite
+        with pytest.raises(ValueError):
+            sphere_feature_from_ellipse(np.array(bad))
+        assert not _ellipse_measure(np.array(bad), *bounds)[1]
+
+
 def test_perturbed_ellipse_has_the_stated_pixel_noise() -> None:
     cam = PinholeCamera.default()
     ellipse = project_sphere(np.array([0.1, -0.05, 0.7]), 0.05).s

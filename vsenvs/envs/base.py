@@ -30,6 +30,7 @@ from numba import njit
 
 from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.camera import PinholeCamera
+from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.sim import Simulation, make_robot
 
 __all__ = ["VisualServoEnv", "Measurement", "ROBOTS", "OBS_MODES", "MEASUREMENTS", "CONTROL_MODES"]
@@ -228,8 +229,15 @@ class VisualServoEnv(gym.Env):
         raise NotImplementedError
 
     def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
-        """Feed the measured features and the twist applied over the last ``dt`` to the observer."""
-        self.observer.update(meas.s, twist, self.dt)
+        """Feed the measured features and the twist applied over the last ``dt`` to the observer.
+
+        Both are the environment's own (a finite measurement of the model's layout, the realised twist), so an
+        active-SfM observer is driven through its unchecked core; other observers through their ``update``."""
+        observer = self.observer
+        if isinstance(observer, ActiveSfMObserver):
+            observer._update(meas.s.reshape(observer.model.measurement_shape), twist, self.dt)
+        else:
+            observer.update(meas.s, twist, self.dt)
 
     def _advance(self, twist: np.ndarray) -> tuple[np.ndarray, Measurement]:
         """Realise the commanded twist for ``dt``, measure at the new pose and update the observer.

@@ -93,5 +93,5 @@ def radius_estimation(observer: ActiveSfMObserver, model: SfMModel, radius: floa
     chi = np.array([1.0 / radius])
     chi_hat = observer.estimate
     err = float(abs(chi_hat[0] - chi[0]) / chi[0])
-    sigma = model.sigma_min(s, v) if visible else 0.0
+    sigma = model._sigma_min(s, v) if visible else 0.0  # the env's own finite measurement and twist
     return err, chi_hat, chi, float(sigma)

@@ -273,9 +273,6 @@ class PlaneStructureEnv(VisualServoEnv):
         s0 = self._meas.s.reshape(self.n_points, 2)
         self.observer.reset(chi0, measurement=s0 if self._meas.visible else None)
 
-    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
-        self.observer.update(meas.s.reshape(self.n_points, 2), twist, self.dt)
-
     def plane_estimate(self) -> np.ndarray:
         """(3,) the estimated plane (A-hat, B-hat, C-hat) in 1/m: the observer's chi (moments) or the least-squares
         plane through the estimated inverse depths at the last visible measurement (points)."""

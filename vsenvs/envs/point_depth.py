@@ -11,7 +11,6 @@ from vsenvs._checks import as_array, check_choice
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, measure_world_points
-from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.point_kernels import points_sigma_min
 
 __all__ = ["PointDepthEnv", "draw_initial_factor"]
@@ -173,12 +172,6 @@ class PointDepthEnv(VisualServoEnv):
 
     def _draw_initial_chi(self, chi: np.ndarray) -> np.ndarray:
         return chi * draw_initial_factor(self.np_random, self.n_points)
-
-    def _update_observer(self, meas: Measurement, twist: np.ndarray) -> None:
-        if isinstance(self.observer, ActiveSfMObserver):  # the measurement and the twist are the env's own
-            self.observer._update(meas.s.reshape(self.n_points, 2), twist, self.dt)
-        else:
-            self.observer.update(meas.s, twist, self.dt)
 
     def _chi_hat(self) -> np.ndarray:
         return observers.point_chi(self.observer)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_positive
 from vsenvs.camera import PinholeCamera
@@ -13,7 +15,7 @@ from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import ellipse_from_mask, marker_mask, mask_touches_border
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import SphereModel
-from vsenvs.features import project_sphere, sphere_feature_from_ellipse
+from vsenvs.features import sphere_feature_from_ellipse
 
 __all__ = ["SphereRadiusEnv", "SPHERE_RGBA", "perturb_ellipse", "ellipse_in_image"]
 
@@ -40,6 +42,53 @@ def ellipse_in_image(ellipse: np.ndarray, camera: PinholeCamera, margin: float) 
     half = 2.0 * np.sqrt(np.maximum(ellipse[[2, 4]], 0.0))
     corners = camera.normalized_to_pixel(np.stack([g - half, g + half]))
     return bool(np.all(camera.in_image(corners, margin=margin)))
+
+
+@njit(cache=True)
+def _sphere_view(wC: np.ndarray, wMc: np.ndarray, R: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(c (3,), ellipse (5,), in_front)``: the sphere's centre in the camera frame (m) and its exact image ellipse
+    ``(xg, yg, n20, n11, n02)``, in closed form, when ``c_z > R`` (``in_front``; the ellipse is NaN otherwise).
+
+    With ``d = Z^2 - R^2`` the conic ``M = K I - c c^T`` (:func:`vsenvs.features.project_sphere`) has centroid
+    ``(X, Y) Z / d`` and moments ``N = R^2 / (4 d) (I + (X, Y) (X, Y)^T / d)`` (centred: ``n20 = r^2 / 4`` with
+    ``r^2 = R^2 / (Z^2 - R^2)``, MATH.md)."""
+    c = np.empty(3)
+    for i in range(3):
+        c[i] = (wC[0] - wMc[0, 3]) * wMc[0, i] + (wC[1] - wMc[1, 3]) * wMc[1, i] + (wC[2] - wMc[2, 3]) * wMc[2, i]
+    ellipse = np.full(5, np.nan)
+    X, Y, Z = c[0], c[1], c[2]
+    if not Z > R:
+        return c, ellipse, False
+    d = Z * Z - R * R
+    q = R * R / (4.0 * d)
+    ellipse[0], ellipse[1] = X * Z / d, Y * Z / d
+    ellipse[2], ellipse[3], ellipse[4] = q * (1.0 + X * X / d), q * X * Y / d, q * (1.0 + Y * Y / d)
+    return c, ellipse, True
+
+
+@njit(cache=True)
+def _ellipse_measure(ellipse: np.ndarray, focal: np.ndarray, centre: np.ndarray, low: float, high_u: float,
+                     high_v: float) -> tuple[bool, bool, np.ndarray]:
+    """``(visible, ok, s)`` of a measured ellipse (5,): visible as :func:`ellipse_in_image` for the bounds in pixels
+    (``-0.5 + margin``, ``W - 0.5 - margin``, ``H - 0.5 - margin``); ok and s (3,) as
+    :func:`vsenvs.features.sphere_feature_from_ellipse` (ok False where it raises: no positive definite
+    second-order part)."""
+    gx, gy, n20, n11, n02 = ellipse[0], ellipse[1], ellipse[2], ellipse[3], ellipse[4]
+    hx, hy = 2.0 * math.sqrt(max(n20, 0.0)), 2.0 * math.sqrt(max(n02, 0.0))
+    visible = True
+    for x, y in ((gx - hx, gy - hy), (gx + hx, gy + hy)):
+        u, v = centre[0] + focal[0] * x, centre[1] + focal[1] * y
+        if not (low <= u <= high_u and low <= v <= high_v):
+            visible = False
+    s = np.full(3, np.nan)
+    if not (n20 > 0.0 and n02 > 0.0 and n20 * n02 - n11 * n11 > 0.0):
+        return visible, False, s
+    g2 = gx * gx + gy * gy
+    den = 4.0 * (n20 * gy * gy + n02 * gx * gx - 2.0 * n11 * gx * gy)
+    h2 = g2 / den if g2 > 1e-14 * (n20 + n02) else 1.0 / (2.0 * (n20 + n02))
+    k = math.sqrt(h2 + 1.0)
+    s[0], s[1], s[2] = gx * h2 / k, gy * h2 / k, k
+    return visible, True, s
 
 
 def perturb_ellipse(ellipse: np.ndarray, camera: PinholeCamera, noise_px: float,
@@ -157,6 +206,7 @@ class SphereRadiusEnv(VisualServoEnv):
         self._wC = np.zeros(3)
         self._radius = 1.0
         self._ellipse = np.full(5, np.nan)
+        self._c = np.full(3, np.nan)  # the true centre in the camera frame at the last measurement
         self._options: dict[str, Any] = {}
 
     # -------------------------------------------------------------- geometry
@@ -201,13 +251,15 @@ class SphereRadiusEnv(VisualServoEnv):
         return Measurement(s=np.full(3, np.nan), visible=False, centroid=np.full(2, np.nan), pixels=np.zeros((0, 2)))
 
     def _measure(self) -> Measurement:
-        c, R = self.center_camera(), self._radius
-        if c[2] <= R:
+        # the exact ellipse and the true centre (kept for the info of this step) in one compiled pass
+        self._c, ellipse, in_front = _sphere_view(self._wC, self.robot.camera_pose(), self._radius)
+        if not in_front:
             return self._lost()
-        ellipse = project_sphere(c, R).s
         if self.pixel_noise > 0.0:
             ellipse = perturb_ellipse(ellipse, self.camera, self.pixel_noise, self.np_random)
-        visible = ellipse_in_image(ellipse, self.camera, self.border_margin)
+        cam, m = self.camera, self.border_margin
+        visible, ok, s = _ellipse_measure(ellipse, cam.focal, cam.principal_point, -0.5 + m, cam.width - 0.5 - m,
+                                          cam.height - 0.5 - m)
         if self.measurement == "image" and visible:
             mask = marker_mask(self.sim.render(self.camera, self.robot.camera_pose()), SPHERE_RGBA)
             detected = ellipse_from_mask(mask, self.camera)
@@ -215,14 +267,16 @@ class SphereRadiusEnv(VisualServoEnv):
                     or mask_touches_border(mask, self.border_margin)):
                 return self._lost()
             ellipse = detected
-        try:
-            s = sphere_feature_from_ellipse(ellipse)
-        except ValueError:  # a degenerate (noisy or tiny) ellipse
+            try:
+                s = sphere_feature_from_ellipse(ellipse)
+            except ValueError:
+                ok = False
+        if not ok:  # a degenerate (noisy or tiny) ellipse
             return self._lost()
         self._ellipse = ellipse
         centroid = ellipse[:2].copy() if visible else np.full(2, np.nan)
-        return Measurement(s=s, visible=visible, centroid=centroid,
-                           pixels=self.camera.normalized_to_pixel(ellipse[None, :2]))
+        pixels = np.array([[cam.cx + cam.fx * ellipse[0], cam.cy + cam.fy * ellipse[1]]])  # the centre, pixels
+        return Measurement(s=s, visible=visible, centroid=centroid, pixels=pixels)
 
     # -------------------------------------------------------------- observer
     def _reset_observer(self) -> None:
@@ -246,15 +300,15 @@ class SphereRadiusEnv(VisualServoEnv):
         return observers.radius_estimate(self.observer)
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        s = np.nan_to_num(meas.s, nan=0.0)
-        r_hat = np.clip(self._radius_estimate(), 0.0, 1.0)
+        s = meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)  # a visible measurement is finite
+        r_hat = min(max(self._radius_estimate(), 0.0), 1.0)
         return np.concatenate([s, [r_hat], self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         r_hat = self._radius_estimate()
         depth = float(meas.s[2]) * min(r_hat, 10.0) if meas.visible else np.nan
         return {
-            "depths": np.array([self.center_camera()[2]]),
+            "depths": np.array([self._c[2]]),
             "radius": float(self._radius),
             "radius_estimate": float(r_hat),
             "centroid_depth": float(np.clip(depth, 0.05, 10.0)) if np.isfinite(depth) else np.nan,
