@@ -55,6 +55,61 @@ def test_limb_lines_give_back_the_feature_and_the_axis() -> None:
         np.testing.assert_allclose(a2, -a, atol=1e-10)
 
 
+def _limbs_in_view_reference(lines, X, a, R, cam, margin, min_length, half, n_cap=24) -> bool:
+    """The visibility rule of the env written with numpy and the camera's own conversions."""
+    for k in range(2):
+        chord = line_chord(lines[2 * k], lines[2 * k + 1], cam, margin)
+        if chord is None or np.hypot(*(chord[1] - chord[0])) < min_length:
+            return False
+        rays = np.column_stack([cam.pixel_to_normalized(chord), np.ones(2)])
+        for r in rays:
+            # closest approach of the ray lambda r and the axis X + t a
+            lam, t = np.linalg.solve(np.array([[r @ r, -(r @ a)], [-(r @ a), 1.0]]), np.array([r @ X, -(a @ X)]))
+            if lam <= 0.0 or abs(t) >= half:
+                return False
+    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    phi = np.linspace(0.0, 2.0 * np.pi, n_cap, endpoint=False)
+    circle = R * (np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), np.cross(a, e1)))
+    for sign in (-1.0, 1.0):
+        P = X + sign * half * a + circle
+        P = P[P[:, 2] > 0.0]
+        if P.size and np.any(cam.in_image(cam.project(P).pixels)):
+            return False
+    return True
+
+
+def test_compiled_limb_visibility_and_feature_equal_the_numpy_references() -> None:
+    from vsenvs.envs.cylinder_radius import _CAP_COS, _CAP_SIN, CYLINDER_LENGTH, _feature_from_lines, _limbs_in_view
+
+    rng = np.random.default_rng(3)
+    cam = PinholeCamera.default().scaled(width=160, height=120)
+    counts = [0, 0]
+    for _ in range(400):
+        a = rng.normal(size=3)
+        a /= np.linalg.norm(a)
+        X = np.array([*rng.uniform(-0.3, 0.3, 2), rng.uniform(0.2, 1.5)])
+        R = rng.uniform(0.01, 0.08)
+        if np.linalg.norm(X - a * (a @ X)) < 1.5 * R:
+            continue
+        lines = cylinder_limb_lines(X, a, R)
+        half = rng.choice([0.5 * CYLINDER_LENGTH, 0.3])  # short cylinders bring the caps into view
+        got = _limbs_in_view(lines, X, a, R, cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height, 2.0, 40.0,
+                             half, _CAP_COS, _CAP_SIN)
+        assert got == _limbs_in_view_reference(lines, X, a, R, cam, 2.0, 40.0, half)
+        counts[got] += 1
+        status, s, a_hat = _feature_from_lines(lines, X, a)
+        n = [np.array([np.cos(th), np.sin(th), -rho]) for rho, th in (lines[:2], lines[2:])]
+        n = [m / np.linalg.norm(m) * (1.0 if m @ X >= 0.0 else -1.0) for m in n]
+        assert status == 0
+        np.testing.assert_allclose(s, np.linalg.solve(np.vstack([n[0], n[1], a_hat]), [1.0, 1.0, 0.0]), rtol=1e-12)
+    assert min(counts) > 20  # both outcomes exercised
+    same = np.array([0.1, 0.3, 0.1, 0.3])
+    assert _feature_from_lines(same, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))[0] == 1
+    with pytest.raises(ValueError, match="distinct"):
+        cylinder_from_limb_lines(same, [0.0, 0.0, 1.0])
+
+
 def test_reset_geometry_and_info() -> None:
     env = gym.make(ENV_ID, robot="free")
     _, info = env.reset(seed=0, options={**OPTIONS, "initial_estimate": 1.0 / RADIUS})

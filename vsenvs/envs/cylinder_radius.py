@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import cv2
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_positive
 from vsenvs.camera import PinholeCamera
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
-from vsenvs.envs.measure import fit_image_line, line_chord, marker_mask, mask_edge_points
+from vsenvs.envs.measure import chord_in_image, fit_image_line, line_chord, marker_mask, mask_edge_points
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import CylinderModel
 from vsenvs.features import cylinder_limb_lines
+from vsenvs.features.cylinder import limb_lines
 from vsenvs.geometry import cross3
 
 __all__ = ["CylinderRadiusEnv", "CYLINDER_RGBA", "CYLINDER_LENGTH", "cylinder_from_limb_lines", "perturb_lines"]
@@ -64,24 +67,92 @@ def cylinder_from_limb_lines(lines: np.ndarray, interior: np.ndarray,
     """
     lines = as_array("lines", lines, (4,))
     interior = as_array("interior", interior, (3,))
-    normals = []
+    hint = _AXIS_UP if axis_hint is None else as_array("axis_hint", axis_hint, (3,))
+    status, s, a = _feature_from_lines(lines, interior, hint)
+    if status == 1:
+        raise ValueError(f"lines must be two distinct limb lines, got {lines.tolist()}")
+    if status == 2:
+        raise ValueError(f"the limb planes of lines {lines.tolist()} do not define a cylinder")
+    return s, a
+
+
+_AXIS_UP = np.array([0.0, 0.0, 1.0])
+
+
+@njit(cache=True)
+def _feature_from_lines(lines: np.ndarray, interior: np.ndarray, hint: np.ndarray
+                        ) -> tuple[int, np.ndarray, np.ndarray]:
+    """The core of :func:`cylinder_from_limb_lines`: ``(status, s (3,), a (3,))``, status 0, or 1 for two equal
+    lines, or 2 for a singular system. ``[n1; n2; a] s = (1, 1, 0)`` is solved by Cramer's rule:
+    ``s = (n2 x a + a x n1) / det`` with ``det = n1 . (n2 x a)``."""
+    n = np.empty((2, 3))
     for k in range(2):
         rho, theta = lines[2 * k], lines[2 * k + 1]
-        n = np.array([np.cos(theta), np.sin(theta), -rho])
-        n /= np.linalg.norm(n)
-        normals.append(n if n @ interior >= 0.0 else -n)
-    a = cross3(normals[0], normals[1])
-    na = float(np.linalg.norm(a))
+        c0, c1, c2 = math.cos(theta), math.sin(theta), -rho
+        norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        c0, c1, c2 = c0 / norm, c1 / norm, c2 / norm
+        sign = 1.0 if c0 * interior[0] + c1 * interior[1] + c2 * interior[2] >= 0.0 else -1.0
+        n[k, 0], n[k, 1], n[k, 2] = sign * c0, sign * c1, sign * c2
+    a = _cross(n[0], n[1])
+    s = np.full(3, np.nan)
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
     if na < 1e-12:
-        raise ValueError(f"lines must be two distinct limb lines, got {lines.tolist()}")
-    a /= na
-    hint = np.array([0.0, 0.0, 1.0]) if axis_hint is None else as_array("axis_hint", axis_hint, (3,))
-    if a @ hint < 0.0:
-        a = -a
-    M = np.vstack([normals[0], normals[1], a])
-    if abs(np.linalg.det(M)) < 1e-12:
-        raise ValueError(f"the limb planes of lines {lines.tolist()} do not define a cylinder")
-    return np.linalg.solve(M, np.array([1.0, 1.0, 0.0])), a
+        return 1, s, a
+    flip = -1.0 if (a[0] * hint[0] + a[1] * hint[1] + a[2] * hint[2]) / na < 0.0 else 1.0
+    for i in range(3):
+        a[i] = flip * a[i] / na
+    n2a, an1 = _cross(n[1], a), _cross(a, n[0])
+    det = n[0, 0] * n2a[0] + n[0, 1] * n2a[1] + n[0, 2] * n2a[2]
+    if abs(det) < 1e-12:
+        return 2, s, a
+    for i in range(3):
+        s[i] = (n2a[i] + an1[i]) / det
+    return 0, s, a
+
+
+@njit(cache=True)
+def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.array([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
+
+
+@njit(cache=True)
+def _limbs_in_view(lines: np.ndarray, X: np.ndarray, a: np.ndarray, R: float, fx: float, fy: float, cx: float,
+                   cy: float, width: int, height: int, margin: float, min_length: float, half: float,
+                   cap_cos: np.ndarray, cap_sin: np.ndarray) -> bool:
+    """:meth:`CylinderRadiusEnv._limbs_in_view` for the intrinsics and image size (pixels), the border margin, the
+    shortest limb chord and the half length of the cylinder (m)."""
+    for k in range(2):
+        ok, chord = chord_in_image(lines[2 * k], lines[2 * k + 1], fx, fy, cx, cy, width, height, margin)
+        if not ok or math.hypot(chord[1, 0] - chord[0, 0], chord[1, 1] - chord[0, 1]) < min_length:
+            return False
+        # Closest approach of each ray lambda r and the axis X + t a (the tangent point of the limb):
+        # [[r.r, -r.a], [-r.a, 1]] (lambda, t) = (r.X, -a.X).
+        ax = a[0] * X[0] + a[1] * X[1] + a[2] * X[2]
+        for j in range(2):
+            r0, r1, r2 = (chord[j, 0] - cx) / fx, (chord[j, 1] - cy) / fy, 1.0
+            rr = r0 * r0 + r1 * r1 + r2 * r2
+            ra = r0 * a[0] + r1 * a[1] + r2 * a[2]
+            rx = r0 * X[0] + r1 * X[1] + r2 * X[2]
+            det = rr - ra * ra
+            lam = (rx - ra * ax) / det
+            t = (rr * (-ax) + ra * rx) / det
+            if lam <= 0.0 or abs(t) >= half:
+                return False
+    e = _cross(a, np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
+    ne = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    e1 = e / ne
+    e2 = _cross(a, e1)
+    for sign in (-1.0, 1.0):
+        for i in range(cap_cos.shape[0]):
+            P = np.empty(3)
+            for m in range(3):
+                P[m] = X[m] + sign * half * a[m] + R * (cap_cos[i] * e1[m] + cap_sin[i] * e2[m])
+            if not P[2] > 0.0:
+                continue
+            u, v = cx + fx * P[0] / P[2], cy + fy * P[1] / P[2]
+            if -0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5:
+                return False
+    return True
 
 
 def perturb_lines(lines: np.ndarray, camera: PinholeCamera, noise_px: float,
@@ -206,6 +277,7 @@ class CylinderRadiusEnv(VisualServoEnv):
         self._wa = np.array([1.0, 0.0, 0.0])
         self._radius = 1.0
         self._axis_prev = np.array([1.0, 0.0, 0.0])
+        self._p0, self._a_cam = np.full(3, np.nan), np.full(3, np.nan)
         self._lines = np.full(4, np.nan)
         self._options: dict[str, Any] = {}
 
@@ -294,35 +366,11 @@ class CylinderRadiusEnv(VisualServoEnv):
     def _limbs_in_view(self, lines: np.ndarray, X: np.ndarray, a: np.ndarray, R: float) -> bool:
         """Both limbs ``lines`` cross the image over ``min_limb_length`` pixels, every ray of these chords meets the
         cylinder (middle point X, unit axis a, radius R; camera frame) between its caps, and no point of a cap circle
-        is inside the image."""
-        half = 0.5 * CYLINDER_LENGTH
+        is inside the image (compiled)."""
         cam = self.camera
-        for k in range(2):
-            chord = line_chord(lines[2 * k], lines[2 * k + 1], cam, self.border_margin)
-            if chord is None or np.hypot(*(chord[1] - chord[0])) < self.min_limb_length:
-                return False
-            rays = np.column_stack([(chord[:, 0] - cam.cx) / cam.fx, (chord[:, 1] - cam.cy) / cam.fy, np.ones(2)])
-            # Closest approach of each ray lambda r and the axis X + t a (the tangent point of the limb):
-            # [[r.r, -r.a], [-r.a, 1]] (lambda, t) = (r.X, -a.X).
-            rr, ra, rx, ax = np.sum(rays * rays, axis=1), rays @ a, rays @ X, float(a @ X)
-            det = rr - ra * ra
-            lam = (rx - ra * ax) / det
-            t = (rr * (-ax) + ra * rx) / det
-            if np.any(lam <= 0.0) or np.any(np.abs(t) >= half):
-                return False
-        e1 = _perpendicular_unit(a)
-        circle = R * (np.outer(_CAP_COS, e1) + np.outer(_CAP_SIN, cross3(a, e1)))
-        for sign in (-1.0, 1.0):
-            P = X + sign * half * a + circle
-            front = P[:, 2] > 0.0
-            if not np.any(front):
-                continue
-            P = P[front]
-            u = cam.cx + cam.fx * P[:, 0] / P[:, 2]
-            v = cam.cy + cam.fy * P[:, 1] / P[:, 2]
-            if np.any((u >= -0.5) & (u <= cam.width - 0.5) & (v >= -0.5) & (v <= cam.height - 0.5)):
-                return False
-        return True
+        return _limbs_in_view(lines, X, a, float(R), cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height,
+                              float(self.border_margin), float(self.min_limb_length), 0.5 * CYLINDER_LENGTH,
+                              _CAP_COS, _CAP_SIN)
 
     def _detect_lines(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(lines (4,), interior ray (3,)) of the cylinder in the rendered image, or None."""
@@ -352,12 +400,14 @@ class CylinderRadiusEnv(VisualServoEnv):
         X, a_true = self.axis_camera()
         R = self._radius
         p0 = X - a_true * (a_true @ X)
+        self._p0, self._a_cam = p0, a_true  # the true geometry of this step, for the info
         nan6 = np.full(6, np.nan)
         lost = Measurement(s=nan6, visible=False, centroid=np.full(2, np.nan), pixels=np.zeros((0, 2)))
         self._lines = np.full(4, np.nan)
-        try:
-            lines = cylinder_limb_lines(X, a_true, R)
-        except ValueError:  # the camera inside the cylinder, or a limb at infinity
+        if not p0 @ p0 > R * R:  # the camera inside the cylinder
+            return lost
+        at_infinity, lines = limb_lines(X, a_true, R)
+        if at_infinity:
             return lost
         if self.pixel_noise > 0.0:
             lines = perturb_lines(lines, self.camera, self.pixel_noise, self.np_random)
@@ -370,17 +420,18 @@ class CylinderRadiusEnv(VisualServoEnv):
             if detected is None:
                 return lost
             lines, interior = detected
-        try:
-            s, a = cylinder_from_limb_lines(lines, interior, self._axis_prev)
-        except ValueError:
+        status, s, a = _feature_from_lines(lines, interior, self._axis_prev)
+        if status:
             return lost
         self._axis_prev = a.copy()
         self._lines = lines.copy()
         centroid = s[:2] / s[2] if visible and s[2] > 0.0 else np.full(2, np.nan)
         pixels = np.zeros((0, 2))
         if visible:
-            chords = [line_chord(lines[2 * k], lines[2 * k + 1], self.camera) for k in range(2)]
-            pixels = np.vstack([np.zeros((0, 2))] + [c for c in chords if c is not None])
+            cam = self.camera
+            chords = [chord_in_image(lines[2 * k], lines[2 * k + 1], cam.fx, cam.fy, cam.cx, cam.cy, cam.width,
+                                     cam.height, 0.0) for k in range(2)]
+            pixels = np.vstack([np.zeros((0, 2))] + [c for ok, c in chords if ok])
         return Measurement(s=np.concatenate([s, a]), visible=visible, centroid=centroid, pixels=pixels)
 
     # -------------------------------------------------------------- observer
@@ -405,18 +456,18 @@ class CylinderRadiusEnv(VisualServoEnv):
         return observers.radius_estimate(self.observer)
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        s = np.nan_to_num(meas.s, nan=0.0)
-        r_hat = np.clip(self._radius_estimate(), 0.0, 1.0)
+        s = meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)  # a visible measurement is finite
+        r_hat = min(max(self._radius_estimate(), 0.0), 1.0)
         return np.concatenate([s[:3], [r_hat], s[3:], self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         r_hat = self._radius_estimate()
         depth = float(meas.s[2]) * min(r_hat, 10.0) if meas.visible else np.nan
         return {
-            "depths": np.array([self.closest_axis_point()[2]]),
+            "depths": np.array([self._p0[2]]),
             "radius": float(self._radius),
             "radius_estimate": float(r_hat),
             "centroid_depth": float(np.clip(depth, 0.05, 10.0)) if np.isfinite(depth) else np.nan,
             "lines": self._lines.copy(),
-            "axis": self.axis_camera()[1],
+            "axis": self._a_cam.copy(),
         }

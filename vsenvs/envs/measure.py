@@ -6,6 +6,8 @@ Both paths return pixel positions; conversions to normalized coordinates use the
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 from numba import njit
@@ -224,26 +226,42 @@ def fit_image_line(uv: np.ndarray, camera: PinholeCamera) -> tuple[float, float]
 def line_chord(rho: float, theta: float, camera: PinholeCamera, margin: float = 0.0) -> np.ndarray | None:
     """End points (2, 2) in pixels of the part of the normalized line ``(rho, theta)`` inside the image shrunk by
     ``margin`` pixels, or None when the line misses it."""
-    c, s = np.cos(theta), np.sin(theta)
-    # Pixel form a_u u + a_v v = b of the line, then Liang-Barsky clipping of p0 + t d against the image box.
-    n = np.array([c / camera.fx, s / camera.fy])
-    b = rho + c * camera.cx / camera.fx + s * camera.cy / camera.fy
-    nn = float(n @ n)
-    p0 = n * (b / nn)
-    d = np.array([-n[1], n[0]]) / np.sqrt(nn)
-    lo = np.array([-0.5 + margin, -0.5 + margin])
-    hi = np.array([camera.width - 0.5 - margin, camera.height - 0.5 - margin])
+    ok, chord = chord_in_image(float(rho), float(theta), camera.fx, camera.fy, camera.cx, camera.cy, camera.width,
+                               camera.height, float(margin))
+    return chord if ok else None
+
+
+@njit(cache=True)
+def chord_in_image(rho: float, theta: float, fx: float, fy: float, cx: float, cy: float, width: int, height: int,
+                   margin: float) -> tuple[bool, np.ndarray]:
+    """:func:`line_chord` for the intrinsics (pixels) and image size: ``(hits, chord (2, 2))``.
+
+    The pixel form ``a_u u + a_v v = b`` of the line, then Liang-Barsky clipping of ``p0 + t d`` against the image
+    box ``[-0.5 + margin, W - 0.5 - margin] x [-0.5 + margin, H - 0.5 - margin]``."""
+    c, s = math.cos(theta), math.sin(theta)
+    n0, n1 = c / fx, s / fy
+    b = rho + c * cx / fx + s * cy / fy
+    nn = n0 * n0 + n1 * n1
+    p0 = (n0 * (b / nn), n1 * (b / nn))
+    norm = math.sqrt(nn)
+    d = (-n1 / norm, n0 / norm)
+    lo = (-0.5 + margin, -0.5 + margin)
+    hi = (width - 0.5 - margin, height - 0.5 - margin)
+    chord = np.empty((2, 2))
     t0, t1 = -np.inf, np.inf
     for k in range(2):
         if abs(d[k]) < 1e-15:
             if p0[k] < lo[k] or p0[k] > hi[k]:
-                return None
+                return False, chord
             continue
         ta, tb = (lo[k] - p0[k]) / d[k], (hi[k] - p0[k]) / d[k]
         t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
     if not t1 > t0:
-        return None
-    return np.stack([p0 + t0 * d, p0 + t1 * d])
+        return False, chord
+    for k in range(2):
+        chord[0, k] = p0[k] + t0 * d[k]
+        chord[1, k] = p0[k] + t1 * d[k]
+    return True, chord
 
 
 def intersect_lines(l1: tuple[float, float], l2: tuple[float, float]) -> np.ndarray | None:
@@ -326,6 +344,7 @@ __all__ += [
     "mask_edge_points",
     "fit_image_line",
     "line_chord",
+    "chord_in_image",
     "intersect_lines",
     "polygon_corners",
 ]

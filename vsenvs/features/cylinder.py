@@ -11,15 +11,19 @@ The feature ``s = p0_perp / R`` (Spica et al., T-RO 2014) moves as ``ds/dt = -(I
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_positive
 from vsenvs.features._validate import nonzero_vector
 from vsenvs.features.line import line_interaction
-from vsenvs.geometry import cross3, skew
+from vsenvs.geometry import skew
 
 __all__ = [
     "cylinder_limb_lines",
+    "limb_lines",
     "cylinder_limb_plane",
     "cylinder_lines_interaction",
     "cylinder_feature",
@@ -54,19 +58,35 @@ def cylinder_limb_lines(point: np.ndarray, direction: np.ndarray, radius: float)
         ValueError: the camera is inside the cylinder, or a limb plane is the plane Z = 0 (that limb projects
             to the line at infinity).
     """
-    p, a, R = _cylinder(point, direction, radius)
-    X0 = as_array("point", point, (3,))
-    q = R * p / np.sqrt(p @ p - R * R)
-    w = cross3(X0, a)
-    out = np.empty(4)
-    for k, n in enumerate((q - w, q + w)):
-        nxy = float(np.hypot(n[0], n[1]))
-        if nxy <= 1e-12 * float(np.linalg.norm(n)):
-            raise ValueError(f"limb {k + 1} of the cylinder lies in the plane Z = 0 of the camera centre: its image "
-                             f"is the line at infinity")
-        out[2 * k] = -n[2] / nxy
-        out[2 * k + 1] = np.arctan2(n[1], n[0])
+    _, a, R = _cylinder(point, direction, radius)
+    bad, out = limb_lines(as_array("point", point, (3,)), a, R)
+    if bad:
+        raise ValueError(f"limb {bad} of the cylinder lies in the plane Z = 0 of the camera centre: its image "
+                         f"is the line at infinity")
     return out
+
+
+@njit(cache=True)
+def limb_lines(X0: np.ndarray, a: np.ndarray, R: float) -> tuple[int, np.ndarray]:
+    """The core of :func:`cylinder_limb_lines` for a point X0 (3,) of the axis, a unit direction a (3,) and a radius
+    R with the camera centre outside the cylinder (unchecked): ``(bad, lines (4,))``, ``bad`` the number (1 or 2)
+    of a limb at infinity, 0 when both lines exist."""
+    ax = a[0] * X0[0] + a[1] * X0[1] + a[2] * X0[2]
+    p = np.empty(3)
+    for i in range(3):
+        p[i] = X0[i] - ax * a[i]
+    root = math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - R * R)
+    w = (X0[1] * a[2] - X0[2] * a[1], X0[2] * a[0] - X0[0] * a[2], X0[0] * a[1] - X0[1] * a[0])
+    out = np.empty(4)
+    for k in range(2):
+        sign = -1.0 if k == 0 else 1.0
+        n0, n1, n2 = R * p[0] / root + sign * w[0], R * p[1] / root + sign * w[1], R * p[2] / root + sign * w[2]
+        nxy = math.hypot(n0, n1)
+        if nxy <= 1e-12 * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2):
+            return k + 1, out
+        out[2 * k] = -n2 / nxy
+        out[2 * k + 1] = math.atan2(n1, n0)
+    return 0, out
 
 
 def cylinder_limb_plane(point: np.ndarray, direction: np.ndarray, radius: float) -> np.ndarray:
