@@ -260,3 +260,28 @@ def test_structure_helpers_return_the_user_facing_quantities() -> None:
 def test_bad_input_raises_value_error_naming_the_argument(call, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_plane_fit_is_the_least_squares_plane_and_collinear_points_fall_back() -> None:
+    from vsenvs.estimators.point_kernels import plane_fit
+
+    rng = np.random.default_rng(8)
+    model = PlanePointsModel(5)
+    for _ in range(300):
+        s = rng.uniform(-0.4, 0.4, (5, 2))
+        chi = rng.uniform(0.5, 3.0, 5)
+        ok, abc = plane_fit(s, chi)
+        ref = np.linalg.lstsq(np.column_stack([s, np.ones(5)]), chi, rcond=None)[0]
+        assert ok
+        np.testing.assert_allclose(abc, ref, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(model.structure(chi, s), ref, rtol=1e-11, atol=1e-12)
+    # a plane through exact points is recovered exactly, whatever the weights of the fit
+    abc = np.array([0.3, -0.7, 1.9])
+    s = rng.uniform(-0.4, 0.4, (5, 2))
+    np.testing.assert_allclose(plane_fit(s, s @ abc[:2] + abc[2])[1], abc, rtol=1e-13)
+    # collinear points: G is rank-deficient, the kernel says so and structure() returns lstsq's minimum-norm plane
+    s = np.column_stack([np.linspace(-0.2, 0.2, 5), np.linspace(-0.1, 0.1, 5)])
+    chi = 1.0 + s[:, 0]
+    assert not plane_fit(s, chi)[0]
+    np.testing.assert_allclose(model.structure(chi, s),
+                               np.linalg.lstsq(np.column_stack([s, np.ones(5)]), chi, rcond=None)[0], atol=1e-12)

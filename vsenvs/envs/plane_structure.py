@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -220,12 +221,12 @@ class PlaneStructureEnv(VisualServoEnv):
 
     def true_plane(self) -> np.ndarray:
         """(3,) true plane ``(A, B, C) = n / d`` (1/m) of the target in the current camera frame."""
-        cMo = self.cMo()
-        n = cMo[:3, 2]
-        return n / float(n @ cMo[:3, 3])
+        return self._plane_of(self.cMo())
 
     def _measure(self) -> Measurement:
-        cP = self.points_camera()
+        # the true pose and points of this step, kept for the estimation and the info
+        self._cMo = cMo = self.cMo()
+        self._cP = cP = self._target_points(cMo)
         xy, uv, visible = project_points(self.camera, cP, self.pixel_noise, self.np_random, self.border_margin)
         if self.measurement == "image" and visible:
             rgb = self.sim.render(self.camera, self.robot.camera_pose())
@@ -252,6 +253,10 @@ class PlaneStructureEnv(VisualServoEnv):
             return 1.0 / self.points_camera()[:, 2]
         return self.true_plane()
 
+    def _plane_of(self, cMo: np.ndarray) -> np.ndarray:
+        n = cMo[:3, 2]
+        return n / float(n @ cMo[:3, 3])
+
     def _reset_observer(self) -> None:
         chi = self._true_chi()
         p = chi.shape[0]
@@ -276,18 +281,23 @@ class PlaneStructureEnv(VisualServoEnv):
     def plane_estimate(self) -> np.ndarray:
         """(3,) the estimated plane (A-hat, B-hat, C-hat) in 1/m: the observer's chi (moments) or the least-squares
         plane through the estimated inverse depths at the last visible measurement (points)."""
-        chi_hat = self.observer.estimate
+        return self._plane_from(self.observer.estimate)
+
+    def _plane_from(self, chi_hat: np.ndarray) -> np.ndarray:
         if self.features == "moments":
             return chi_hat
-        return self.structure_model.structure(chi_hat, self._last_xy)
+        return self.structure_model._structure(chi_hat, self._last_xy)  # both the env's own, finite
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
-        chi = self.true_plane()
-        plane = self._plane_hat = self.plane_estimate()  # kept for the observation and the info of this step
-        err = float(np.linalg.norm(plane - chi) / np.linalg.norm(chi))
+        chi = self._plane_of(self._cMo)
+        # the observer's estimate and plane of this step, kept for the observation and the info
+        self._chi_hat = self.observer.estimate
+        plane = self._plane_hat = self._plane_from(self._chi_hat)
+        d = plane - chi
+        err = math.sqrt(float(d @ d)) / math.sqrt(float(chi @ chi))
         sigma = 0.0
         if self._meas.visible:
-            sigma = self.structure_model.sigma_min(self._meas.s.reshape(self.n_points, 2), self._last_twist[:3])
+            sigma = self.structure_model._sigma_min(self._meas.s.reshape(self.n_points, 2), self._last_twist[:3])
         return err, plane, chi, float(sigma)
 
     def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
@@ -300,8 +310,8 @@ class PlaneStructureEnv(VisualServoEnv):
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         plane = np.clip(self._plane_hat, -10.0, 10.0)
         if self.features == "points":
-            s = np.nan_to_num(meas.s, nan=0.0)
-            chi_hat = self.observer.estimate
+            s = meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)  # a visible measurement is finite
+            chi_hat = self._chi_hat
             with np.errstate(divide="ignore"):
                 z_hat = np.where(chi_hat > 1e-6, 1.0 / np.maximum(chi_hat, 1e-6), np.inf)
             return np.concatenate([s, np.clip(z_hat, 0.0, 5.0), plane, self._scaled_twist()])
@@ -319,10 +329,10 @@ class PlaneStructureEnv(VisualServoEnv):
             inv = float(plane @ np.array([meas.centroid[0], meas.centroid[1], 1.0]))
             depth = float(np.clip(1.0 / inv, 0.05, 10.0)) if inv > 0.1 else 10.0
         info = {
-            "depths": self.points_camera()[:, 2].copy(),
-            "point_estimates": self.observer.estimate,
+            "depths": self._cP[:, 2].copy(),
+            "point_estimates": self._chi_hat.copy(),
             "centroid_depth": depth,
-            "cMo": self.cMo(),
+            "cMo": self._cMo.copy(),
         }
         if self.features == "moments":
             info["moments"] = self._moments(meas) if meas.visible else np.full(5, np.nan)

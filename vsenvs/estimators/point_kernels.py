@@ -15,7 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["points_rhs", "points_update", "points_update_one", "points_sigma_min", "mode_rate", "TINY2"]
+__all__ = ["points_rhs", "points_update", "points_update_one", "points_sigma_min", "plane_fit", "mode_rate",
+           "TINY2"]
 
 TINY2 = 1e-24  # |r_k|^2 below this: the row is not excited and its block of H is d2 I
 
@@ -162,3 +163,52 @@ def points_update(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarr
             steps[b], sig_min[b] = points_update_one(s0[b], s1[b], u[b], s_hat[b], chi[b], alpha, damping, d2,
                                                      d1_min, dt, max_step, max_substeps, rate_step)
     return steps, sig_min
+
+
+@njit(cache=True)
+def plane_fit(s: np.ndarray, chi: np.ndarray) -> tuple[bool, np.ndarray]:
+    """Least-squares plane ``(A, B, C)`` of ``chi_k = A x_k + B y_k + C`` for points s (N, 2) and chi (N,), by
+    Householder QR of ``G = [x y 1]``: ``(ok, abc (3,))``, ok False when G is rank-deficient (``|R_jj| <= 1e-12
+    max |R_ii|``, e.g. collinear points), where the minimum-norm solution of ``numpy.linalg.lstsq`` is needed."""
+    n = s.shape[0]
+    A = np.empty((n, 3))
+    b = chi.copy()
+    for k in range(n):
+        A[k, 0], A[k, 1], A[k, 2] = s[k, 0], s[k, 1], 1.0
+    v = np.empty(n)
+    for j in range(3):
+        norm = 0.0
+        for k in range(j, n):
+            norm += A[k, j] * A[k, j]
+        norm = math.sqrt(norm)
+        if norm == 0.0:
+            continue
+        alpha = -norm if A[j, j] >= 0.0 else norm
+        vv = 0.0
+        for k in range(j, n):
+            v[k] = A[k, j] - alpha if k == j else A[k, j]
+            vv += v[k] * v[k]
+        for c in range(j, 3):
+            dot = 0.0
+            for k in range(j, n):
+                dot += v[k] * A[k, c]
+            f = 2.0 * dot / vv
+            for k in range(j, n):
+                A[k, c] -= f * v[k]
+        dot = 0.0
+        for k in range(j, n):
+            dot += v[k] * b[k]
+        f = 2.0 * dot / vv
+        for k in range(j, n):
+            b[k] -= f * v[k]
+    abc = np.zeros(3)
+    big = max(abs(A[0, 0]), abs(A[1, 1]), abs(A[2, 2]))
+    for j in range(3):
+        if not abs(A[j, j]) > 1e-12 * big:
+            return False, abc
+    for j in range(2, -1, -1):
+        acc = b[j]
+        for c in range(j + 1, 3):
+            acc -= A[j, c] * abc[c]
+        abc[j] = acc / A[j, j]
+    return True, abc

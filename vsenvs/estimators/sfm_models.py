@@ -44,7 +44,13 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.estimators._moments import MOMENT_KINDS, centred_moments, moment_feature_dynamics
-from vsenvs.estimators.point_kernels import points_rhs, points_sigma_min, points_update, points_update_one
+from vsenvs.estimators.point_kernels import (
+    plane_fit,
+    points_rhs,
+    points_sigma_min,
+    points_update,
+    points_update_one,
+)
 from vsenvs.estimators.radius_kernels import radius_update_one
 from vsenvs.geometry import cross3
 
@@ -496,7 +502,10 @@ class PlanePointsModel(PerspectivePointsModel):
 
     def _structure(self, chi: np.ndarray, s: np.ndarray | None) -> np.ndarray:
         assert s is not None
-        G = np.column_stack([s, np.ones(self.n_points)])
+        ok, abc = plane_fit(np.ascontiguousarray(s, dtype=np.float64), np.ascontiguousarray(chi, dtype=np.float64))
+        if ok:
+            return abc
+        G = np.column_stack([s, np.ones(self.n_points)])  # collinear points: the minimum-norm solution
         return np.linalg.lstsq(G, chi, rcond=None)[0]
 
     @staticmethod
