@@ -35,10 +35,16 @@ def tables(report: dict) -> str:
             lines.append(f"| {key} | {row['median']:,.0f} | {_call(results, key)} |")
         elif row["kind"] == "vector":
             lines.append(f"| {key} | {row['median']:,.0f} env-steps | - |")
-    lines += ["", "| ratio (same run) | value |", "|---|---:|"]
+    lines += ["", "| ratio (same run), robot=panda | features / PandaReach-v3 | rgb step / bare render, per call "
+              "| rgb step / bare render, throughput |", "|---|---:|---:|---:|"]
+    for env_id in env_ids:
+        features, rgb = f"{env_id} robot=panda obs_mode=features", f"{env_id} robot=panda obs_mode=rgb"
+        cells = [ratios.get(f"{features} / PandaReach-v3"), ratios.get(f"step / bare render, median per call: {rgb}"),
+                 ratios.get(f"step / bare render, throughput: {rgb}")]
+        lines.append(f"| `{env_id}` | " + " | ".join("-" if c is None else f"{c:.2f}" for c in cells) + " |")
     for key, value in ratios.items():
-        if any(name in key for name in ("PointDepth-v0 robot=panda", "IBVSReach-v0 robot=panda", "make_vec")):
-            lines.append(f"| {key} | {value:.2f} |")
+        if "make_vec" in key:
+            lines += ["", f"{key}: {value:.2f}"]
     return "\n".join(lines)
 
 

@@ -26,9 +26,25 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     paired = np.median(np.array(env_rgb["call_us"]) / np.array(env_rgb["paired_render_us"]))
     assert ratios[f"step / bare render, median per call: {key}"] == pytest.approx(paired)
     assert ratios[f"step / bare render, throughput: {key}"] == pytest.approx(env_rgb["paired_ratio_throughput"])
-    assert ratios["vsenvs/PointDepth-v0 make_vec num_envs=4 robot=free / SyncVectorEnv"] > 0
+    vec = results["vsenvs/PointDepth-v0 make_vec num_envs=4 robot=free"]
+    sync = results["vsenvs/PointDepth-v0 SyncVectorEnv num_envs=4 robot=free"]
+    # ratios between rows: the median of the ratios measured round by round
+    assert ratios["vsenvs/PointDepth-v0 make_vec num_envs=4 robot=free / SyncVectorEnv"] == pytest.approx(
+        np.median(np.array(vec["rates"]) / np.array(sync["rates"])))
     table = capsys.readouterr().out
     assert "| vsenvs/PointDepth-v0 robot=free obs_mode=features |" in table and "Machine: " in table
+    # the README's tables from the JSON
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("speed_table", Path(__file__).parents[2] / "tools/speed_table.py")
+    speed_table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(speed_table)
+    readme = speed_table.tables(report)
+    free_rate = results["vsenvs/PointDepth-v0 robot=free obs_mode=features"]["median"]
+    assert f"| `vsenvs/PointDepth-v0` | - | {free_rate:,.0f} |" in readme
+    assert "| `vsenvs/PointDepth-v0` | - | - | - |" in readme  # no robot=panda rows were measured
+    assert "make_vec num_envs=4 robot=free / SyncVectorEnv: " in readme
 
 
 @pytest.mark.parametrize(("args", "match"), [
