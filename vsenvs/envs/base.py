@@ -13,8 +13,9 @@ Step order (every environment):
 5. the reward terms, the termination and the observation are computed from the new state.
 
 The step checks the action once; the robot and the observers are then driven through their unchecked cores
-(``robot._apply``, ``observer._update``), and the per-point arithmetic of the point environments runs in small
-compiled kernels, so that a features step on the Panda makes no PyBullet call (tests/envs/test_step_path.py).
+(``robot._apply``, ``observer._update``), and the measurement arithmetic (point projection, the sphere's ellipse,
+the cylinder's limb lines and their visibility, the plane fit) runs in small compiled kernels, so that a features
+step on the Panda makes no PyBullet call (tests/envs/test_step_path.py).
 """
 
 from __future__ import annotations
