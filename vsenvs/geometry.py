@@ -69,8 +69,10 @@ def vex(S: np.ndarray) -> np.ndarray:
     return 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
 
 
+@njit(cache=True)
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` (3,) of two (3,) vectors, without checks (``np.cross`` costs about ten times more on 3-vectors)."""
+    """``a x b`` (3,) of two (3,) float arrays, without checks, compiled (callable from other kernels; from Python
+    about 0.5 us, ``np.cross`` costs about twenty times more on 3-vectors)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 

@@ -93,7 +93,7 @@ def _feature_from_lines(lines: np.ndarray, interior: np.ndarray, hint: np.ndarra
         c0, c1, c2 = c0 / norm, c1 / norm, c2 / norm
         sign = 1.0 if c0 * interior[0] + c1 * interior[1] + c2 * interior[2] >= 0.0 else -1.0
         n[k, 0], n[k, 1], n[k, 2] = sign * c0, sign * c1, sign * c2
-    a = _cross(n[0], n[1])
+    a = cross3(n[0], n[1])
     s = np.full(3, np.nan)
     na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
     if na < 1e-12:
@@ -101,18 +101,13 @@ def _feature_from_lines(lines: np.ndarray, interior: np.ndarray, hint: np.ndarra
     flip = -1.0 if (a[0] * hint[0] + a[1] * hint[1] + a[2] * hint[2]) / na < 0.0 else 1.0
     for i in range(3):
         a[i] = flip * a[i] / na
-    n2a, an1 = _cross(n[1], a), _cross(a, n[0])
+    n2a, an1 = cross3(n[1], a), cross3(a, n[0])
     det = n[0, 0] * n2a[0] + n[0, 1] * n2a[1] + n[0, 2] * n2a[2]
     if abs(det) < 1e-12:
         return 2, s, a
     for i in range(3):
         s[i] = (n2a[i] + an1[i]) / det
     return 0, s, a
-
-
-@njit(cache=True)
-def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return np.array([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
 
 
 @njit(cache=True)
@@ -138,10 +133,10 @@ def _limbs_in_view(lines: np.ndarray, X: np.ndarray, a: np.ndarray, R: float, fx
             t = (rr * (-ax) + ra * rx) / det
             if lam <= 0.0 or abs(t) >= half:
                 return False
-    e = _cross(a, np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
+    e = cross3(a, np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
     ne = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
     e1 = e / ne
-    e2 = _cross(a, e1)
+    e2 = cross3(a, e1)
     for sign in (-1.0, 1.0):
         for i in range(cap_cos.shape[0]):
             P = np.empty(3)
