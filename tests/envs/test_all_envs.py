@@ -107,6 +107,34 @@ def test_bad_actions_raise(env_id: str, bad: np.ndarray) -> None:
     env.close()
 
 
+@pytest.mark.parametrize("env_id", ["vsenvs/PointDepth-v0", "vsenvs/ActiveIBVS-v0"])
+def test_action_to_twist_is_the_documented_mapping_and_the_applied_twist(env_id: str) -> None:
+    """``v = a[:3] vmax`` scaled to norm <= vmax, ``w = a[3:] wmax`` after clipping to [-1, 1]; on the free camera
+    it is exactly the twist a step applies; twist_to_action inverts it inside the bounds."""
+    env = gym.make(env_id, robot="free")
+    inner = env.unwrapped
+    vmax, wmax = inner.max_linear_velocity, inner.max_angular_velocity
+    rng = np.random.default_rng(6)
+    env.reset(seed=0)
+    for _ in range(30):
+        a = rng.uniform(-1.4, 1.4, 6)
+        c = np.clip(a, -1.0, 1.0)
+        v = c[:3] * vmax
+        v *= min(1.0, vmax / np.linalg.norm(v))
+        u = inner.action_to_twist(a)
+        np.testing.assert_allclose(u, np.concatenate([v, c[3:] * wmax]), rtol=1e-12, atol=1e-15)
+        _, _, terminated, truncated, info = env.step(a.astype(np.float32))
+        np.testing.assert_allclose(info["camera_velocity"], inner.action_to_twist(a.astype(np.float32)),
+                                   rtol=1e-12, atol=1e-15)
+        if terminated or truncated:
+            env.reset()
+        inside = np.concatenate([rng.uniform(-1, 1, 3) * vmax / np.sqrt(3.0), rng.uniform(-1, 1, 3) * wmax])
+        np.testing.assert_allclose(inner.action_to_twist(inner.twist_to_action(inside)), inside, rtol=1e-6)
+    with pytest.raises(ValueError, match="finite"):
+        inner.action_to_twist(np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))
+    env.close()
+
+
 @pytest.mark.parametrize("kwargs, accepted", [
     ({"robot": "ur5"}, "'panda', 'free'"),
     ({"obs_mode": "depth"}, "'features', 'rgb', 'rgb\\+features'"),

@@ -188,7 +188,7 @@ class VisualServoEnv(gym.Env):
 
     def _twist_of(self, a: np.ndarray) -> np.ndarray:
         """:meth:`action_to_twist` of an action already checked and clipped to [-1, 1]^6."""
-        return _action_twist(a, self.max_linear_velocity, self.max_angular_velocity)[1]
+        return _action_twist(a, self.max_linear_velocity, self.max_angular_velocity)[2]
 
     def _scaled_twist(self) -> np.ndarray:
         """The twist applied during the last step divided by the action scale (6,): its part of the observation."""
