@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["se3_exp", "se3_log", "rigid_between", "integrate_twists", "mul4", "mul4_into"]
+__all__ = ["se3_exp", "se3_log", "so3_log_into", "rigid_between", "integrate_twists", "mul4", "mul4_into"]
 
 
 @njit(cache=True)
@@ -45,8 +45,9 @@ def se3_exp(u: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def se3_log(M: np.ndarray) -> np.ndarray:
-    """(6,) twist ``(v, w)`` with ``se3_exp(log) = M``, rotation angle in [0, pi], for a rigid transform M (4, 4)."""
+def so3_log_into(M: np.ndarray, w: np.ndarray) -> float:
+    """Rotation vector of the rotation block ``M[:3, :3]`` (M (3, 3) or (4, 4)) written into w (3,); returns its
+    angle in [0, pi] (rad)."""
     cos = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
     cos = min(1.0, max(-1.0, cos))
     a0 = 0.5 * (M[2, 1] - M[1, 2])
@@ -54,7 +55,7 @@ def se3_log(M: np.ndarray) -> np.ndarray:
     a2 = 0.5 * (M[1, 0] - M[0, 1])
     sin = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     th = math.atan2(sin, cos)
-    w = np.zeros(3)
+    w[0] = w[1] = w[2] = 0.0
     if sin == 0.0 and cos > 0.0:
         th = 0.0
     elif th < 1e-6:
@@ -78,6 +79,14 @@ def se3_log(M: np.ndarray) -> np.ndarray:
         sign = 1.0 if n[0] * a0 + n[1] * a1 + n[2] * a2 >= 0.0 else -1.0
         for i in range(3):
             w[i] = sign * th * n[i] / nn
+    return th
+
+
+@njit(cache=True)
+def se3_log(M: np.ndarray) -> np.ndarray:
+    """(6,) twist ``(v, w)`` with ``se3_exp(log) = M``, rotation angle in [0, pi], for a rigid transform M (4, 4)."""
+    w = np.empty(3)
+    th = so3_log_into(M, w)
     th2 = th * th
     if th2 < 1e-4:
         kk = 1.0 / 12.0 + th2 / 720.0 + th2 * th2 / 30240.0

@@ -174,3 +174,23 @@ def test_bad_measure_arguments() -> None:
         body_motion(np.eye(4), np.zeros(6), np.zeros(3), np.eye(4))
     with pytest.raises(ValueError, match="bMc"):
         body_motion(np.eye(4), np.zeros(6), np.zeros(6), np.zeros((4, 4)))
+
+
+def test_compiled_rig_readings_match_body_motion_and_measure() -> None:
+    """Imu._measure_rig (n samples in one compiled pass, the noise drawn at once) against measure(body_motion)
+    sample by sample from a generator with the same seed: the same readings and the same draws."""
+    bMc = homogeneous(rotation_about(np.array([1.0, -2.0, 0.5]), 0.4), np.array([0.08, 0.005, 0.03]))
+    imus = [Imu(np.random.default_rng(7), bRc=bMc[:3, :3], bPc=bMc[:3, 3]) for _ in range(2)]
+    ts = np.linspace(0.1, 1.9, 10)
+    rng = np.random.default_rng(8)
+    wMc = np.array([pose(t) for t in ts])
+    u, u_dot = rng.normal(0.0, 1.0, (10, 6)), rng.normal(0.0, 3.0, (10, 6))
+    batch = imus[0]._measure_rig(wMc, u, u_dot)
+    one_by_one = np.array([np.concatenate(imus[1].measure(*body_motion(wMc[k], u[k], u_dot[k], bMc)))
+                           for k in range(10)])
+    assert batch.shape == (10, 6)
+    np.testing.assert_allclose(batch, one_by_one, rtol=1e-13, atol=1e-13)
+    assert imus[0]._rng.bit_generator.state == imus[1]._rng.bit_generator.state
+    # the readings carry noise and biases (the comparison is not of noiseless readings)
+    noiseless_gyro = np.array([body_motion(wMc[k], u[k], u_dot[k], bMc)[1] for k in range(10)])
+    assert np.min(np.abs(batch[:, :3] - noiseless_gyro - imus[0].gyro_bias)) > 0.0

@@ -3,26 +3,20 @@ estimated (Scandaroli, Morin & Silveira, IROS 2011; seed 003)."""
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import cv2
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import check_choice
 from vsenvs.envs.base import Measurement, VisualServoEnv
-from vsenvs.envs.measure import detect_markers, project_points
+from vsenvs.envs.measure import detect_markers, measure_world_points
 from vsenvs.estimators.attitude import VisualInertialEstimate, VisualInertialObserver
-from vsenvs.geometry import (
-    exp_so3,
-    homogeneous,
-    inverse,
-    rotation_about,
-    rotation_error_deg,
-    theta_u,
-)
-from vsenvs.se3_kernels import rigid_between, se3_exp, se3_log
+from vsenvs.estimators.vi_kernels import rotation_error_deg, theta_u_deg
+from vsenvs.geometry import exp_so3, homogeneous, inverse, rotation_about, theta_u
+from vsenvs.se3_kernels import mul4, rigid_between, se3_exp, se3_log
 from vsenvs.sim import DEFAULT_BPC, Imu
-from vsenvs.sim.imu import _body_motion
 
 __all__ = ["VisualInertialCalibEnv", "TARGET_POINTS"]
 
@@ -31,6 +25,7 @@ TARGET_POINTS = np.array([[-0.1, -0.075, 0.0], [0.1, -0.075, 0.0], [0.1, 0.075, 
 MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)
 #: Scales that normalise the three estimation errors (the expected size of the initial errors).
 ROTATION_SCALE_DEG = 5.0
+_IDENTITY = np.eye(4)
 
 
 class VisualInertialCalibEnv(VisualServoEnv):
@@ -125,6 +120,8 @@ class VisualInertialCalibEnv(VisualServoEnv):
             raise ValueError(f"dt * imu_rate must be a positive integer (IMU samples per step), got "
                              f"dt = {self.dt}, imu_rate = {self.imu_rate}")
         self.imu_substeps = int(round(n))
+        #: fractions (j + 1/2) / n of the control step at the middle of each IMU sub-step, (n,).
+        self._ramp = (np.arange(self.imu_substeps) + 0.5) / self.imu_substeps
         self.observer = VisualInertialObserver(variable_k3=self.variable_k3, camera_position=DEFAULT_BPC)
         self.imu: Imu | None = None
 
@@ -155,27 +152,32 @@ class VisualInertialCalibEnv(VisualServoEnv):
         self._applied_prev = np.zeros(6)
         self._imu_mean = np.zeros(6)
         self._pose_meas: np.ndarray | None = None
+        # The truth is constant over the episode: packed once (as info["true_value"]).
+        self._true_bRc = self.imu.bRc
+        self._truth = self._pack(self._true_bRc, self.imu.gyro_bias, self.imu.accel_bias)
+        self._summary: _StepSummary | None = None
 
     def _points_camera(self) -> np.ndarray:
         wMc = self.robot.camera_pose()
         return (self._wP - wMc[:3, 3]) @ wMc[:3, :3]
 
     def _measure(self) -> Measurement:
-        xy, uv, visible = project_points(self.camera, self._points_camera(), self.pixel_noise, self.np_random,
-                                         self.border_margin)
+        # The projection of the camera-frame points (project_points), with the centroid of the same pass.
+        _, xy, uv, visible, centroid = measure_world_points(self.camera, self._points_camera(), _IDENTITY,
+                                                            self.pixel_noise, self.np_random, self.border_margin)
         if self.measurement == "image" and visible:
             rgb = self.sim.render(self.camera, self.robot.camera_pose())
             uv, visible = detect_markers(rgb, MARKER_RGBA, uv)
             visible = visible and bool(np.all(self.camera.in_image(uv, margin=self.border_margin)))
             xy = self.camera.pixel_to_normalized(uv)
+            centroid = xy.mean(axis=0) if visible else np.full(2, np.nan)
         self._pose_meas = self._camera_pose_from(uv) if visible else None
-        centroid = xy.mean(axis=0) if visible else np.full(2, np.nan)
         return Measurement(s=xy.reshape(-1), visible=visible, centroid=centroid, pixels=uv)
 
     def _camera_pose_from(self, uv: np.ndarray) -> np.ndarray:
         """Camera pose in the world from the measured target pixels (PnP); exact without noise or detection."""
         if self.measurement == "projection" and self.pixel_noise == 0.0:
-            return self.robot.camera_pose().copy()
+            return self.robot.camera_pose()
         ok, rvec, tvec = cv2.solvePnP(TARGET_POINTS, uv.astype(np.float64), self.camera.K, None,
                                       flags=cv2.SOLVEPNP_IPPE)
         if not ok:
@@ -192,47 +194,61 @@ class VisualInertialCalibEnv(VisualServoEnv):
         z = np.zeros(3)
         self.observer.reset(VisualInertialEstimate(wRb=wRb, gyro_bias=z, bRc=np.eye(3), position=position,
                                                    velocity=z, accel_bias=z))
+        self._summary = None
 
     # ------------------------------------------------------------------ stepping at the IMU rate
     def _advance(self, u_new: np.ndarray) -> tuple[np.ndarray, Measurement]:
         """The control step at the IMU rate: the commanded twist ramps from the previous command, the observer takes
-        every IMU sample and the camera frame at the last one. Returns the mean applied twist and the frame."""
+        every IMU sample and the camera frame at the last one. Returns the mean applied twist and the frame.
+
+        The arm moves sub-step by sub-step (``robot._apply``: u_mid is a mean of checked twists); the true motion at
+        the IMU samples, the readings and the observer's updates then run in one compiled call each. The IMU
+        noise of the n samples is drawn at once before the frame's pixel noise, as sample by sample."""
         n = self.imu_substeps
         h = self.dt / n
-        cMb = inverse(self.imu.bMc)
-        applied = np.zeros(6)
-        readings = np.zeros(6)
+        u_mid = self._u_prev + (u_new - self._u_prev) * self._ramp[:, None]
+        poses = np.empty((n + 1, 4, 4))
+        realised = np.empty((n, 6))
+        poses[0] = self.robot.camera_pose()
         for j in range(n):
-            u_mid = self._u_prev + (u_new - self._u_prev) * ((j + 0.5) / n)
-            wMc0 = self.robot.camera_pose()
-            realised = self.robot._apply(u_mid, h)[0]  # u_mid is a mean of checked twists
-            applied += realised / n
-            # The true motion: the realised twist is constant within a sub-step, so the velocity change from the
-            # previous sub-step is the sample's (mean) acceleration; the IMU is sampled at the middle of the
-            # sub-step, as the observer's midpoint prediction assumes. Using the realised twists (not the
-            # commanded ramp) keeps the readings true when the arm cannot follow the command.
-            u_dot = (realised - self._applied_prev) / h
-            self._applied_prev = realised
-            wMc1 = self.robot.camera_pose()
-            wMc_mid = _midpose(wMc0, wMc1)
-            reading = self.imu._measure(*_body_motion(wMc_mid, realised, u_dot, cMb))
-            readings += np.concatenate([reading.gyro, reading.accel]) / n
-            if j < n - 1:
-                self.observer._update(None, reading.gyro, reading.accel, h)
-            else:
-                meas = self._measure()
-                self.observer._update(self._pose_meas if meas.visible else None, reading.gyro, reading.accel, h)
+            realised[j] = self.robot._apply(u_mid[j], h)[0]
+            poses[j + 1] = self.robot.camera_pose()
+        # The true motion: the realised twist is constant within a sub-step, so the velocity change from the
+        # previous sub-step is the sample's (mean) acceleration; the IMU is sampled at the middle of the sub-step,
+        # as the observer's midpoint prediction assumes. Using the realised twists (not the commanded ramp) keeps
+        # the readings true when the arm cannot follow the command.
+        wMc_mid, u_dot = _sample_motion(poses, realised, self._applied_prev, h)
+        readings = self.imu._measure_rig(wMc_mid, realised, u_dot)
+        meas = self._measure()
+        self.observer._update_samples(readings, h, self._pose_meas if meas.visible else None)
+        self._applied_prev = realised[-1].copy()
         self._u_prev = u_new
-        self._imu_mean = readings
-        return applied, meas
+        self._imu_mean = np.add.reduce(readings / n, axis=0)
+        self._summary = None
+        return np.add.reduce(realised / n, axis=0), meas
 
     # ------------------------------------------------------------------ errors, reward, observation
+    def _step_summary(self) -> _StepSummary:
+        """The estimate and its errors at the current state, computed once per step (reset and step invalidate it;
+        the reward, the estimation, the observation and the info all read it)."""
+        if self._summary is None:
+            est, imu = self.observer.estimate, self.imu
+            estimate = np.empty(9)
+            theta_u_deg(est.bRc, estimate[:3])
+            estimate[3:6] = est.gyro_bias
+            estimate[6:] = est.accel_bias
+            rot_err = rotation_error_deg(self._true_bRc, est.bRc)
+            gyro_err = float(np.linalg.norm(est.gyro_bias - self._truth[3:6]))
+            accel_err = float(np.linalg.norm(est.accel_bias - self._truth[6:]))
+            errors = (rot_err / ROTATION_SCALE_DEG, gyro_err / (np.sqrt(3.0) * imu.gyro_bias_std),
+                      accel_err / (np.sqrt(3.0) * imu.accel_bias_std))
+            self._summary = _StepSummary(estimate, errors, rot_err, gyro_err, accel_err, float(self.observer.delta),
+                                         float(self.observer.k3_current))
+        return self._summary
+
     def _errors(self) -> tuple[float, float, float]:
-        est = self.observer.estimate
-        e_r = rotation_error_deg(self.imu.bRc, est.bRc) / ROTATION_SCALE_DEG
-        e_g = float(np.linalg.norm(est.gyro_bias - self.imu.gyro_bias)) / (np.sqrt(3.0) * self.imu.gyro_bias_std)
-        e_a = float(np.linalg.norm(est.accel_bias - self.imu.accel_bias)) / (np.sqrt(3.0) * self.imu.accel_bias_std)
-        return e_r, e_g, e_a
+        """The normalised errors (e_R, e_g, e_a) of the class docstring."""
+        return self._step_summary().errors
 
     def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
         w = self.reward_weights
@@ -250,33 +266,74 @@ class VisualInertialCalibEnv(VisualServoEnv):
         return np.concatenate([np.degrees(theta_u(bRc)), gyro_bias, accel_bias])
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
-        est = self.observer.estimate
-        estimate = self._pack(est.bRc, est.gyro_bias, est.accel_bias)
-        truth = self._pack(self.imu.bRc, self.imu.gyro_bias, self.imu.accel_bias)
-        return max(self._errors()), estimate, truth, float(self.observer.delta)
+        summary = self._step_summary()
+        return max(summary.errors), summary.estimate.copy(), self._truth.copy(), summary.delta
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        est = self.observer.estimate
-        return np.concatenate([
-            self._imu_mean, np.degrees(theta_u(est.bRc)), est.gyro_bias, est.accel_bias,
-            [np.log10(1.0 + max(self.observer.delta, 0.0))], [self.observer.k3_current],
-            np.nan_to_num(meas.s, nan=0.0), self._scaled_twist(),
-        ])
+        summary = self._step_summary()
+        features = np.empty(31)
+        features[:6] = self._imu_mean
+        features[6:15] = summary.estimate
+        features[15] = np.log10(1.0 + max(summary.delta, 0.0))
+        features[16] = summary.k3
+        features[17:25] = meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)  # a visible one is finite
+        features[25:] = self._scaled_twist()
+        return features
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
-        e_r, _, _ = self._errors()
-        est = self.observer.estimate
+        summary = self._step_summary()
+        depths = self._points_camera()[:, 2].copy()
         return {
-            "depths": self._points_camera()[:, 2].copy(),
-            "rotation_error_deg": e_r * ROTATION_SCALE_DEG,
-            "gyro_bias_error": float(np.linalg.norm(est.gyro_bias - self.imu.gyro_bias)),
-            "accel_bias_error": float(np.linalg.norm(est.accel_bias - self.imu.accel_bias)),
-            "excitation": float(self.observer.delta),
-            "k3": float(self.observer.k3_current),
-            "centroid_depth": float(np.mean(self._points_camera()[:, 2])),
+            "depths": depths,
+            "rotation_error_deg": summary.rotation_error_deg,
+            "gyro_bias_error": summary.gyro_bias_error,
+            "accel_bias_error": summary.accel_bias_error,
+            "excitation": summary.delta,
+            "k3": summary.k3,
+            "centroid_depth": float(np.add.reduce(depths)) / depths.shape[0],  # np.mean's sum and division
         }
 
 
+class _StepSummary(NamedTuple):
+    """What the step reports about the estimate: ``estimate`` (9,) the packed estimate (theta-u of bRc-hat in
+    degrees, gyro bias rad/s, accelerometer bias m/s^2), ``errors`` the normalised (e_R, e_g, e_a), the raw errors
+    (degrees, rad/s, m/s^2), the excitation ``delta`` (rad^2/s^5) and the gain ``k3`` of the last update."""
+
+    estimate: np.ndarray
+    errors: tuple[float, float, float]
+    rotation_error_deg: float
+    gyro_bias_error: float
+    accel_bias_error: float
+    delta: float
+    k3: float
+
+
+@njit(cache=True)
+def _sample_motion(poses: np.ndarray, realised: np.ndarray, applied_prev: np.ndarray,
+                   h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The true camera motion at the n IMU samples of a control step.
+
+    Args:
+        poses: (n + 1, 4, 4) camera poses at the sub-step boundaries.
+        realised: (n, 6) the twists realised over each sub-step (m/s, rad/s, camera frame).
+        applied_prev: (6,) the twist realised over the sub-step before the first.
+        h: sub-step duration, s.
+
+    Returns:
+        ``(wMc (n, 4, 4), u_dot (n, 6))``: the pose half-way along each sub-step (:func:`_midpose`) and the
+        twist's rate of change ``(realised[j] - realised[j - 1]) / h`` (m/s^2, rad/s^2).
+    """
+    n = realised.shape[0]
+    wMc = np.empty((n, 4, 4))
+    u_dot = np.empty((n, 6))
+    for j in range(n):
+        wMc[j] = _midpose(poses[j], poses[j + 1])
+        for i in range(6):
+            u_dot[j, i] = (realised[j, i] - (applied_prev[i] if j == 0 else realised[j - 1, i])) / h
+    return wMc, u_dot
+
+
+@njit(cache=True)
 def _midpose(wMc0: np.ndarray, wMc1: np.ndarray) -> np.ndarray:
-    """Pose half-way along the constant-twist motion from ``wMc0`` to ``wMc1``."""
-    return wMc0 @ se3_exp(0.5 * se3_log(rigid_between(wMc0, wMc1)))
+    """Pose (4, 4) half-way along the constant-twist motion from ``wMc0`` to ``wMc1`` (4, 4)."""
+    return mul4(wMc0, se3_exp(0.5 * se3_log(rigid_between(wMc0, wMc1))))

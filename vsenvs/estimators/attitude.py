@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
-from vsenvs.estimators.vi_kernels import vi_update
-from vsenvs.geometry import check_pose, check_rotation, cross3
+from vsenvs.estimators.vi_kernels import excitation_delta, excitation_update, vi_update_samples
+from vsenvs.geometry import check_pose, check_rotation
 
 __all__ = [
     "AttitudeEstimate",
@@ -179,14 +179,19 @@ class ExcitationFilter:
 
     def reset(self, initial_estimate: object | None = None) -> float:
         """Forget the state; ``initial_estimate`` is an optional (3, 3) state (rows w, w_dot, w_ddot)."""
-        self._X = None if initial_estimate is None else as_array("initial_estimate", initial_estimate, (3, 3)).copy()
+        # The state lives in fixed arrays updated in place by the compiled kernel; before the first sample (and
+        # without an initial estimate) X holds zeros and _started is False.
+        self._started = initial_estimate is not None
+        self._X = (np.zeros((3, 3)) if initial_estimate is None
+                   else as_array("initial_estimate", initial_estimate, (3, 3)).copy())
         self._P = self._P0.copy()
+        self._delta = excitation_delta(self._X)
         return self.delta
 
     @property
     def estimate(self) -> np.ndarray:
         """(3, 3) state: rows (w, w_dot, w_ddot), columns the body axes (zeros before the first sample)."""
-        return np.zeros((3, 3)) if self._X is None else self._X.copy()
+        return self._X.copy()
 
     @property
     def rate(self) -> np.ndarray:
@@ -203,21 +208,14 @@ class ExcitationFilter:
     @property
     def delta(self) -> float:
         """Excitation ``|w_dot x w_ddot|`` of the current estimate (0 before the first sample)."""
-        if self._X is None:
-            return 0.0
-        c = cross3(self._X[1], self._X[2])
-        return float(math.sqrt(c @ c))
+        return self._delta
 
     def update(self, gyro: object, dt: float) -> float:
         """Predict over ``dt`` and correct with the gyro reading (3,) rad/s; returns ``delta``."""
         return self._update(as_array("gyro", gyro, (3,)), _check_dt(dt))
 
-    def _update(self, z: np.ndarray, dt: float) -> float:
-        """:meth:`update` of a checked gyro reading z (3,) and dt > 0."""
-        if self._X is None:
-            self._X = np.zeros((3, 3))
-            self._X[0] = z
-            return self.delta
+    def _model(self, dt: float) -> None:
+        """The transition ``_F`` and process noise ``_Q`` (3, 3) over ``dt`` (recomputed when dt changes)."""
         if self._model_dt != dt:
             d2, d3, d4, d5 = dt * dt, dt**3, dt**4, dt**5
             self._F = np.array([[1.0, dt, 0.5 * d2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
@@ -225,15 +223,13 @@ class ExcitationFilter:
                 [[d5 / 20.0, d4 / 8.0, d3 / 6.0], [d4 / 8.0, d3 / 3.0, d2 / 2.0], [d3 / 6.0, d2 / 2.0, dt]]
             )
             self._model_dt = dt
-        F, Q = self._F, self._Q
-        X = F @ self._X
-        P = F @ self._P @ F.T + Q
-        S = P[0, 0] + self.gyro_std**2
-        K = P[:, 0] / S
-        X = X + np.outer(K, z - X[0])
-        P = P - np.outer(K, P[0])
-        self._X, self._P = X, 0.5 * (P + P.T)
-        return self.delta
+
+    def _update(self, z: np.ndarray, dt: float) -> float:
+        """:meth:`update` of a checked gyro reading z (3,) and dt > 0 (compiled: ``vi_kernels.excitation_update``)."""
+        self._model(dt)
+        self._delta = excitation_update(self._X, self._P, self._F, self._Q, self.gyro_std**2, z, self._started)
+        self._started = True
+        return self._delta
 
 
 def k3_gain(delta: float, k3_bar: float = 1.0, slope: float = 5.0 / 3.0, threshold: float = 10.0) -> float:
@@ -394,14 +390,21 @@ class VisualInertialObserver:
 
     def _update(self, wMc: np.ndarray | None, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         """:meth:`update` of checked arguments: wMc (4, 4) or None, gyro (3,) rad/s, accel (3,) m/s^2, dt > 0."""
-        delta = self.excitation._update(gyro, dt)
-        k3 = k3_gain(delta, self.k3, self.k3_slope, self.k3_threshold) if self.variable_k3 else self.k3
-        self.k3_current = k3
+        self._update_samples(np.concatenate((gyro, accel)).reshape(1, 6), dt, wMc)
 
-        # Prediction, propagation of the last camera pose and correction, in place (compiled: the formulas of
-        # the class docstring, step by step in vsenvs.estimators.vi_kernels.vi_update).
+    def _update_samples(self, readings: np.ndarray, dt: float, wMc: np.ndarray | None) -> None:
+        """:meth:`_update` for each of n IMU samples ``readings`` (n, 6) float64 (gyro rad/s, accel m/s^2 per row,
+        checked) at the period dt > 0 (s), with the camera frame wMc (4, 4) or None at the last sample.
+
+        One compiled call (``vi_kernels.vi_update_samples``): per sample the excitation filter, the scheduled k3,
+        then the prediction, the propagation of the last camera pose and the correction of the class docstring,
+        in place on the state arrays of the observer and of its excitation filter.
+        """
+        exc = self.excitation
+        exc._model(dt)
         has_frame = wMc is not None
-        self._has_meas = vi_update(self._RB, self._RBC, self._p, self._v, self._bw, self._ba, self._RC_meas,
-                                   self._pC_meas, self._has_meas, wMc if has_frame else _NO_FRAME, has_frame,
-                                   gyro, accel, dt, self.k1, self.k2, k3, self.k4, self.k5, self.k6,
-                                   self.camera_position, self.gravity)
+        self._has_meas, exc._started, exc._delta, self.k3_current = vi_update_samples(
+            self._RB, self._RBC, self._p, self._v, self._bw, self._ba, self._RC_meas, self._pC_meas, self._has_meas,
+            wMc if has_frame else _NO_FRAME, has_frame, readings, dt, self.k1, self.k2, self.k3, self.k4, self.k5,
+            self.k6, self.variable_k3, self.k3_slope, self.k3_threshold, exc._X, exc._P, exc._F, exc._Q,
+            exc.gyro_std**2, exc._started, self.camera_position, self.gravity)

@@ -1,6 +1,14 @@
-"""Compiled kernel of one IMU sample of :class:`~vsenvs.estimators.attitude.VisualInertialObserver` (numba,
-``cache=True``): the same prediction, camera-pose propagation and innovation terms, in place on the state arrays.
-3 x 3 products are written out (no BLAS)."""
+"""Compiled kernels of :class:`~vsenvs.estimators.attitude.VisualInertialObserver` (numba, ``cache=True``), in
+place on the state arrays, 3 x 3 products written out (no BLAS):
+
+* :func:`vi_update`: one IMU sample (prediction, camera-pose propagation and innovation terms), allocation-free;
+* :func:`excitation_update`: one sample of the constant-jerk Kalman filter of
+  :class:`~vsenvs.estimators.attitude.ExcitationFilter`, returning ``delta = |w_dot x w_ddot|``;
+* :func:`vi_update_samples`: a run of IMU samples (excitation filter, scheduled k3 and :func:`vi_update` per
+  sample), the camera frame, if any, at the last one;
+* :func:`rotation_error_deg` and :func:`theta_u_deg`: the formulas of :func:`vsenvs.geometry.rotation_error_deg`
+  and :func:`vsenvs.geometry.theta_u` (in degrees) without checks, for the per-step errors of the environment.
+"""
 
 from __future__ import annotations
 
@@ -9,83 +17,89 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["vi_update"]
+from vsenvs.se3_kernels import so3_log_into
+
+__all__ = ["vi_update", "excitation_update", "excitation_delta", "k3_schedule", "vi_update_samples",
+           "rotation_error_deg", "theta_u_deg"]
 
 
 @njit(cache=True)
-def _mul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    C = np.empty((3, 3))
+def _mul_into(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
+    """C = A B (3, 3), C distinct from A and B."""
     for i in range(3):
         for j in range(3):
             C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-    return C
 
 
 @njit(cache=True)
-def _mul_tn(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A^T B."""
-    C = np.empty((3, 3))
+def _mul_tn_into(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
+    """C = A^T B (3, 3), C distinct from A and B."""
     for i in range(3):
         for j in range(3):
             C[i, j] = A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
-    return C
 
 
 @njit(cache=True)
-def _mul_nt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A B^T."""
-    C = np.empty((3, 3))
+def _mul_nt_into(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
+    """C = A B^T (3, 3), C distinct from A and B."""
     for i in range(3):
         for j in range(3):
             C[i, j] = A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
-    return C
 
 
 @njit(cache=True)
-def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    return np.array([A[0, 0] * x[0] + A[0, 1] * x[1] + A[0, 2] * x[2],
-                     A[1, 0] * x[0] + A[1, 1] * x[1] + A[1, 2] * x[2],
-                     A[2, 0] * x[0] + A[2, 1] * x[1] + A[2, 2] * x[2]])
+def _mv_into(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """y = A x (3,), y distinct from x."""
+    for i in range(3):
+        y[i] = A[i, 0] * x[0] + A[i, 1] * x[1] + A[i, 2] * x[2]
 
 
 @njit(cache=True)
-def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A^T x."""
-    return np.array([A[0, 0] * x[0] + A[1, 0] * x[1] + A[2, 0] * x[2],
-                     A[0, 1] * x[0] + A[1, 1] * x[1] + A[2, 1] * x[2],
-                     A[0, 2] * x[0] + A[1, 2] * x[1] + A[2, 2] * x[2]])
+def _mtv_into(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """y = A^T x (3,), y distinct from x."""
+    for i in range(3):
+        y[i] = A[0, i] * x[0] + A[1, i] * x[1] + A[2, i] * x[2]
 
 
 @njit(cache=True)
-def _exp(w: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula (``attitude._exp``: second order below 1e-6 rad)."""
-    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    W2 = _mul(W, W)
+def _exp_into(w: np.ndarray, R: np.ndarray, W: np.ndarray, W2: np.ndarray) -> None:
+    """R = exp([w]x) (3, 3) by Rodrigues' formula (``attitude._exp``: second order below 1e-6 rad); W, W2 (3, 3)
+    are scratch (they hold [w]x and its square)."""
+    W[0, 0], W[0, 1], W[0, 2] = 0.0, -w[2], w[1]
+    W[1, 0], W[1, 1], W[1, 2] = w[2], 0.0, -w[0]
+    W[2, 0], W[2, 1], W[2, 2] = -w[1], w[0], 0.0
+    _mul_into(W, W, W2)
     theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
     if theta2 < 1e-12:
         a, b = 1.0, 0.5
     else:
         theta = math.sqrt(theta2)
         a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
-    R = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             R[i, j] = (1.0 if i == j else 0.0) + a * W[i, j] + b * W2[i, j]
-    return R
 
 
 @njit(cache=True)
-def _reorthonormalise(R: np.ndarray) -> np.ndarray:
-    """One Newton step of the polar decomposition ``1.5 R - 0.5 R (R^T R)``."""
-    S = _mul(R, _mul_tn(R, R))
-    return 1.5 * R - 0.5 * S
+def _reorthonormalise_into(R: np.ndarray, out: np.ndarray, S: np.ndarray, RtR: np.ndarray) -> None:
+    """out = 1.5 R - 0.5 R (R^T R), one Newton step of the polar decomposition (out may be R); S and RtR (3, 3)
+    are scratch."""
+    _mul_tn_into(R, R, RtR)
+    _mul_into(R, RtR, S)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = 1.5 * R[i, j] - 0.5 * S[i, j]
+
+
+_N_MAT = 7  # 3 x 3 scratch matrices of vi_update
+_N_VEC = 11  # 3-vector scratch of vi_update
 
 
 @njit(cache=True)
 def vi_update(RB: np.ndarray, RBC: np.ndarray, p: np.ndarray, v: np.ndarray, bw: np.ndarray, ba: np.ndarray,
               RC_meas: np.ndarray, pC_meas: np.ndarray, has_meas: bool, frame: np.ndarray, has_frame: bool,
               gyro: np.ndarray, accel: np.ndarray, dt: float, k1: float, k2: float, k3: float, k4: float,
-              k5: float, k6: float, bpc: np.ndarray, gravity: np.ndarray) -> bool:
+              k5: float, k6: float, bpc: np.ndarray, gravity: np.ndarray, T: np.ndarray, V: np.ndarray) -> bool:
     """One IMU sample of the observer, overwriting its state.
 
     Args:
@@ -95,54 +109,202 @@ def vi_update(RB: np.ndarray, RBC: np.ndarray, p: np.ndarray, v: np.ndarray, bw:
         frame: (4, 4) a new camera pose wMc taken at this sample (when ``has_frame``).
         gyro, accel: (3,) IMU readings (rad/s, m/s^2); dt: IMU period (s); k1..k6: the gains (k3 already
             scheduled); bpc: (3,) camera position in the body frame (m); gravity: (3,) g0 (m/s^2).
+        T, V: scratch, (_N_MAT, 3, 3) and (_N_VEC, 3) (nothing is allocated per sample).
 
     Returns:
         whether a camera measurement is held after the sample.
+
+    The state is overwritten in an order that reads every old value before it is replaced: the same arithmetic,
+    operation for operation, as the formulas of the VisualInertialObserver docstring applied to copies of the state.
     """
-    w = gyro - bw
+    E_half, E, A, B, C, W, W2 = T[0], T[1], T[2], T[3], T[4], T[5], T[6]
+    w, x, a_w, cam_before, rb_pc, c, RBt_c, alpha_C, alpha_R, p_err, pb_err = (
+        V[0], V[1], V[2], V[3], V[4], V[5], V[6], V[7], V[8], V[9], V[10])
+    for i in range(3):
+        w[i] = gyro[i] - bw[i]
     # (1) prediction with the IMU.
-    E_half = _exp(0.5 * dt * w)
-    E = _mul(E_half, E_half)
-    a_w = _mv(_mul(RB, E_half), accel - ba) + gravity
-    cam_before = p + _mv(RB, bpc)
-    p1 = p + v * dt + (0.5 * dt * dt) * a_w
-    v1 = v + a_w * dt
-    RB1 = _reorthonormalise(_mul(RB, E))
-    RBC1 = RBC.copy()
-    bw1 = bw.copy()
-    ba1 = ba.copy()
+    h = 0.5 * dt
+    for i in range(3):
+        x[i] = h * w[i]
+    _exp_into(x, E_half, W, W2)
+    _mul_into(E_half, E_half, E)
+    _mul_into(RB, E_half, A)
+    for i in range(3):
+        x[i] = accel[i] - ba[i]
+    _mv_into(A, x, a_w)
+    for i in range(3):
+        a_w[i] = a_w[i] + gravity[i]
+    _mv_into(RB, bpc, rb_pc)
+    half_dt2 = 0.5 * dt * dt
+    for i in range(3):
+        cam_before[i] = p[i] + rb_pc[i]
+        p[i] = p[i] + v[i] * dt + half_dt2 * a_w[i]
+        v[i] = v[i] + a_w[i] * dt
+    _mul_into(RB, E, A)
+    _reorthonormalise_into(A, RB, B, C)
+    _mv_into(RB, bpc, rb_pc)  # with the predicted attitude, for (2) and (3)
     # (2) predicted or new camera measurement.
     if has_meas:
-        RC_meas[:, :] = _reorthonormalise(_mul(RC_meas, _mul(_mul_tn(RBC1, E), RBC1)))
-        pC_meas[:] = pC_meas + (p1 + _mv(RB1, bpc) - cam_before)
+        _mul_tn_into(RBC, E, A)
+        _mul_into(A, RBC, B)
+        _mul_into(RC_meas, B, A)
+        _reorthonormalise_into(A, RC_meas, B, C)
+        for i in range(3):
+            pC_meas[i] = pC_meas[i] + (p[i] + rb_pc[i] - cam_before[i])
     if has_frame:
-        RC_meas[:, :] = frame[:3, :3]
-        pC_meas[:] = frame[:3, 3]
+        for i in range(3):
+            for j in range(3):
+                RC_meas[i, j] = frame[i, j]
+            pC_meas[i] = frame[i, 3]
         has_meas = True
     # (3) innovations.
     if has_meas:
-        RC_err = _mul_nt(RC_meas, _mul(RB1, RBC1))
-        Pa = 0.5 * (RC_err - RC_err.T)
-        c = np.array([Pa[2, 1], Pa[0, 2], Pa[1, 0]])
-        RBt_c = _mtv(RB1, c)
-        alpha_C = k3 * _mv(_mul_tn(RBC1, _mul(_mul_tn(RB1, Pa), RB1)), w)
-        alpha_R = k1 * RBt_c - _mv(RBC1, alpha_C)
-        alpha_w = -k2 * RBt_c
-        p_err = pC_meas - _mv(RB1, bpc) - p1
-        pb_err = _mtv(RB1, p_err)
-        wxp = np.array([w[1] * pb_err[2] - w[2] * pb_err[1], w[2] * pb_err[0] - w[0] * pb_err[2],
-                        w[0] * pb_err[1] - w[1] * pb_err[0]])
-        alpha_a = -k6 * (pb_err + wxp / k4)
-        RB1 = _mul(RB1, _exp(alpha_R * dt))
-        RBC1 = _reorthonormalise(_mul(RBC1, _exp(alpha_C * dt)))
-        bw1 = bw1 + alpha_w * dt
-        p1 = p1 + (k4 * dt) * p_err
-        v1 = v1 + (k5 * dt) * p_err
-        ba1 = ba1 + alpha_a * dt
-    RB[:, :] = RB1
-    RBC[:, :] = RBC1
-    p[:] = p1
-    v[:] = v1
-    bw[:] = bw1
-    ba[:] = ba1
+        _mul_into(RB, RBC, A)
+        _mul_nt_into(RC_meas, A, B)  # RC_err
+        Pa = C
+        for i in range(3):
+            for j in range(3):
+                Pa[i, j] = 0.5 * (B[i, j] - B[j, i])
+        c[0], c[1], c[2] = Pa[2, 1], Pa[0, 2], Pa[1, 0]
+        _mtv_into(RB, c, RBt_c)
+        _mul_tn_into(RB, Pa, A)
+        _mul_into(A, RB, B)
+        _mul_tn_into(RBC, B, A)
+        _mv_into(A, w, alpha_C)
+        for i in range(3):
+            alpha_C[i] = k3 * alpha_C[i]
+        _mv_into(RBC, alpha_C, x)
+        for i in range(3):
+            alpha_R[i] = k1 * RBt_c[i] - x[i]
+            p_err[i] = pC_meas[i] - rb_pc[i] - p[i]
+        _mtv_into(RB, p_err, pb_err)
+        # alpha_a = -k6 (pb_err + w x pb_err / k4), kept in x.
+        x[0] = -k6 * (pb_err[0] + (w[1] * pb_err[2] - w[2] * pb_err[1]) / k4)
+        x[1] = -k6 * (pb_err[1] + (w[2] * pb_err[0] - w[0] * pb_err[2]) / k4)
+        x[2] = -k6 * (pb_err[2] + (w[0] * pb_err[1] - w[1] * pb_err[0]) / k4)
+        for i in range(3):
+            bw[i] = bw[i] + (-k2 * RBt_c[i]) * dt
+            p[i] = p[i] + (k4 * dt) * p_err[i]
+            v[i] = v[i] + (k5 * dt) * p_err[i]
+            ba[i] = ba[i] + x[i] * dt
+        for i in range(3):
+            x[i] = alpha_R[i] * dt
+        _exp_into(x, A, W, W2)
+        _mul_into(RB, A, B)
+        RB[:, :] = B
+        for i in range(3):
+            x[i] = alpha_C[i] * dt
+        _exp_into(x, A, W, W2)
+        _mul_into(RBC, A, B)
+        _reorthonormalise_into(B, RBC, A, C)
     return has_meas
+
+
+@njit(cache=True)
+def excitation_delta(X: np.ndarray) -> float:
+    """``|w_dot x w_ddot|`` of an excitation state X (3, 3) (rows w, w_dot, w_ddot), rad^2/s^5."""
+    a, b = X[1], X[2]
+    c0 = a[1] * b[2] - a[2] * b[1]
+    c1 = a[2] * b[0] - a[0] * b[2]
+    c2 = a[0] * b[1] - a[1] * b[0]
+    return math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+
+
+@njit(cache=True)
+def excitation_update(X: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, z: np.ndarray,
+                      started: bool) -> float:
+    """One gyro sample of the constant-jerk Kalman filter, overwriting its state; returns the new delta.
+
+    Args:
+        X: (3, 3) state, rows (w, w_dot, w_ddot), columns the body axes; P: (3, 3) its shared covariance.
+        F, Q: (3, 3) transition and process noise over the sample period.
+        r: variance of one gyro sample (rad/s)^2.
+        z: (3,) gyro reading, rad/s.
+        started: False before the first sample, which only sets the rate row of X to z (P is kept).
+    """
+    if not started:
+        for j in range(3):
+            X[0, j] = z[j]
+            X[1, j] = 0.0
+            X[2, j] = 0.0
+        return excitation_delta(X)
+    Xp, FP, Pp = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    _mul_into(F, X, Xp)
+    _mul_into(F, P, FP)
+    _mul_nt_into(FP, F, Pp)
+    for i in range(3):
+        for j in range(3):
+            Pp[i, j] += Q[i, j]
+    S = Pp[0, 0] + r
+    K = np.empty(3)
+    for i in range(3):
+        K[i] = Pp[i, 0] / S
+    for i in range(3):
+        for j in range(3):
+            X[i, j] = Xp[i, j] + K[i] * (z[j] - Xp[0, j])
+    Pu = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            Pu[i, j] = Pp[i, j] - K[i] * Pp[0, j]
+    for i in range(3):
+        for j in range(3):
+            P[i, j] = 0.5 * (Pu[i, j] + Pu[j, i])
+    return excitation_delta(X)
+
+
+@njit(cache=True)
+def k3_schedule(delta: float, k3_bar: float, slope: float, threshold: float) -> float:
+    """``k3_bar / (1 + exp(-slope (delta - threshold)))`` (:func:`~vsenvs.estimators.attitude.k3_gain`)."""
+    z = -slope * (delta - threshold)
+    if z > 700.0:
+        return 0.0
+    return k3_bar / (1.0 + math.exp(z))
+
+
+@njit(cache=True)
+def vi_update_samples(RB: np.ndarray, RBC: np.ndarray, p: np.ndarray, v: np.ndarray, bw: np.ndarray,
+                      ba: np.ndarray, RC_meas: np.ndarray, pC_meas: np.ndarray, has_meas: bool, frame: np.ndarray,
+                      has_frame: bool, readings: np.ndarray, dt: float, k1: float, k2: float, k3: float, k4: float,
+                      k5: float, k6: float, variable_k3: bool, k3_slope: float, k3_threshold: float,
+                      X: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, started: bool,
+                      bpc: np.ndarray, gravity: np.ndarray) -> tuple[bool, bool, float, float]:
+    """Samples ``readings`` (n, 6) (gyro rad/s, accel m/s^2 per row) of the observer, overwriting its state.
+
+    Per sample: :func:`excitation_update` of the gyro, k3 from :func:`k3_schedule` when ``variable_k3`` (else the
+    constant ``k3``), then :func:`vi_update`. The frame (4, 4), when ``has_frame``, is taken at the last sample.
+    The state arrays are those of :func:`vi_update` and :func:`excitation_update`.
+
+    Returns:
+        ``(has_meas, started, delta, k3)`` after the last sample: whether a camera measurement is held, whether the
+        excitation filter has started, its delta (rad^2/s^5) and the gain k3 used by the last sample.
+    """
+    n = readings.shape[0]
+    T = np.empty((_N_MAT, 3, 3))
+    V = np.empty((_N_VEC, 3))
+    delta = excitation_delta(X)
+    k3_used = k3
+    for k in range(n):
+        gyro = readings[k, :3]
+        delta = excitation_update(X, P, F, Q, r, gyro, started)
+        started = True
+        k3_used = k3_schedule(delta, k3, k3_slope, k3_threshold) if variable_k3 else k3
+        last = k == n - 1
+        has_meas = vi_update(RB, RBC, p, v, bw, ba, RC_meas, pC_meas, has_meas, frame, has_frame and last,
+                             gyro, readings[k, 3:], dt, k1, k2, k3_used, k4, k5, k6, bpc, gravity, T, V)
+    return has_meas, started, delta, k3_used
+
+
+@njit(cache=True)
+def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:
+    """Angle in degrees of ``R_true R_est^T`` (two (3, 3) rotations, unchecked)."""
+    E = np.empty((3, 3))
+    _mul_nt_into(R_true, R_est, E)
+    return math.degrees(so3_log_into(E, np.empty(3)))
+
+
+@njit(cache=True)
+def theta_u_deg(R: np.ndarray, out: np.ndarray) -> None:
+    """The theta-u vector (3,) of a (3, 3) rotation R, in degrees, into ``out`` (angle in [0, 180])."""
+    so3_log_into(R, out)
+    for i in range(3):
+        out[i] = math.degrees(out[i])

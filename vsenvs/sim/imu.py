@@ -19,9 +19,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
-from vsenvs.geometry import check_pose, check_rotation, cross3, exp_so3, homogeneous, inverse
+from vsenvs.geometry import check_pose, check_rotation, exp_so3, homogeneous, inverse
 
 __all__ = ["Imu", "ImuReading", "body_motion", "GRAVITY", "DEFAULT_BRC", "DEFAULT_BPC"]
 
@@ -70,13 +71,55 @@ def body_motion(wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray,
     return _body_motion(wMc, u, u_dot, inverse(check_pose("bMc", bMc)))
 
 
+@njit(cache=True)
 def _body_motion(wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray,
                  cMb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`body_motion` of checked arguments, with ``cMb = bMc^-1``."""
-    wRc, cRb, cPb = wMc[:3, :3], cMb[:3, :3], cMb[:3, 3]
-    v, w, v_dot, w_dot = u[:3], u[3:], u_dot[:3], u_dot[3:]
-    a_c = v_dot + cross3(w_dot, cPb) + cross3(w, v + cross3(w, cPb))
-    return wRc @ cRb, cRb.T @ w, wRc @ a_c
+    """:func:`body_motion` of checked arguments, with ``cMb = bMc^-1`` (compiled, callable from other kernels)."""
+    cPb = cMb[:3, 3]
+    t, a_c = np.empty(3), np.empty(3)
+    # a_c = v_dot + w_dot x cPb + w x (v + w x cPb), the camera-frame acceleration of the IMU origin.
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        t[i] = u[i] + (u[3 + i1] * cPb[i2] - u[3 + i2] * cPb[i1])
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        a_c[i] = (u_dot[i] + (u_dot[3 + i1] * cPb[i2] - u_dot[3 + i2] * cPb[i1])
+                  + (u[3 + i1] * t[i2] - u[3 + i2] * t[i1]))
+    wRb, omega_b, a_w = np.empty((3, 3)), np.empty(3), np.empty(3)
+    for i in range(3):
+        for j in range(3):
+            wRb[i, j] = wMc[i, 0] * cMb[0, j] + wMc[i, 1] * cMb[1, j] + wMc[i, 2] * cMb[2, j]
+        omega_b[i] = cMb[0, i] * u[3] + cMb[1, i] * u[4] + cMb[2, i] * u[5]  # cRb^T w
+        a_w[i] = wMc[i, 0] * a_c[0] + wMc[i, 1] * a_c[1] + wMc[i, 2] * a_c[2]
+    return wRb, omega_b, a_w
+
+
+@njit(cache=True)
+def _reading(wRb: np.ndarray, omega_b: np.ndarray, a_w: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray,
+             gyro_std: float, accel_std: float, noise: np.ndarray, gravity: np.ndarray) -> np.ndarray:
+    """One sample ``(gyro (3,) rad/s, accel (3,) m/s^2)`` as a (6,) array: ``omega_b + b_g + s_g n[:3]`` and
+    ``wRb^T (a_w - g) + b_a + s_a n[3:]`` for standard normal draws ``noise`` (6,)."""
+    out = np.empty(6)
+    f0, f1, f2 = a_w[0] - gravity[0], a_w[1] - gravity[1], a_w[2] - gravity[2]
+    for i in range(3):
+        out[i] = omega_b[i] + gyro_bias[i] + gyro_std * noise[i]
+        out[3 + i] = (wRb[0, i] * f0 + wRb[1, i] * f1 + wRb[2, i] * f2) + accel_bias[i] + accel_std * noise[3 + i]
+    return out
+
+
+@njit(cache=True)
+def _rig_readings(wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray, cMb: np.ndarray, gyro_bias: np.ndarray,
+                  accel_bias: np.ndarray, gyro_std: float, accel_std: float, noise: np.ndarray,
+                  gravity: np.ndarray) -> np.ndarray:
+    """Readings (n, 6) (gyro rad/s, accel m/s^2 per row) of n samples of a rig: :func:`_body_motion` of the camera
+    poses wMc (n, 4, 4), twists u (n, 6) and their derivatives u_dot (n, 6), for ``cMb = bMc^-1``, then
+    :func:`_reading` with the biases (3,), the noise stds and standard normal draws ``noise`` (n, 6)."""
+    n = wMc.shape[0]
+    out = np.empty((n, 6))
+    for k in range(n):
+        wRb, omega_b, a_w = _body_motion(wMc[k], u[k], u_dot[k], cMb)
+        out[k] = _reading(wRb, omega_b, a_w, gyro_bias, accel_bias, gyro_std, accel_std, noise[k], gravity)
+    return out
 
 
 class Imu:
@@ -107,6 +150,7 @@ class Imu:
         self._bRc = DEFAULT_BRC.copy() if bRc is None else check_rotation("bRc", bRc).copy()
         self._bPc = DEFAULT_BPC.copy() if bPc is None else as_array("bPc", bPc, (3,)).copy()
         self._bMc = homogeneous(self._bRc, self._bPc)
+        self._cMb = inverse(self._bMc)
         self.reset(rng)
 
     @property
@@ -157,10 +201,19 @@ class Imu:
 
     def _measure(self, wRb: np.ndarray, omega_b: np.ndarray, a_w: np.ndarray) -> ImuReading:
         """:meth:`measure` of checked arguments."""
-        n = self._rng.standard_normal(6)
-        gyro = omega_b + self._bg + self.gyro_noise_std * n[:3]
-        accel = wRb.T @ (a_w - GRAVITY) + self._ba + self.accel_noise_std * n[3:]
-        return ImuReading(gyro=gyro, accel=accel)
+        r = _reading(wRb, omega_b, a_w, self._bg, self._ba, self.gyro_noise_std, self.accel_noise_std,
+                     self._rng.standard_normal(6), GRAVITY)
+        return ImuReading(gyro=r[:3], accel=r[3:])
+
+    def _measure_rig(self, wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray) -> np.ndarray:
+        """Readings (n, 6) (gyro, accel per row) of n samples of this rig's camera motion, unchecked: camera poses
+        wMc (n, 4, 4), twists u (n, 6) and their derivatives u_dot (n, 6), float64 and C-contiguous.
+
+        The readings of :meth:`_measure` of :func:`_body_motion` sample by sample, in one compiled pass; the noise
+        of the n samples is drawn at once, which gives the same numbers of the generator as n draws of 6."""
+        noise = self._rng.standard_normal((wMc.shape[0], 6))
+        return _rig_readings(wMc, u, u_dot, self._cMb, self._bg, self._ba, self.gyro_noise_std, self.accel_noise_std,
+                             noise, GRAVITY)
 
     def measure_camera(self, wMc: np.ndarray, u: np.ndarray, u_dot: np.ndarray) -> ImuReading:
         """Shortcut: :meth:`measure` of :func:`body_motion` for this rig's ``bMc``."""
