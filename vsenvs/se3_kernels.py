@@ -13,7 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["se3_exp", "se3_log", "so3_log_into", "rigid_between", "integrate_twists", "mul4", "mul4_into"]
+__all__ = ["se3_exp", "se3_log", "so3_log_into", "rigid_between", "integrate_twists", "integrate_in_turn", "mul4",
+           "mul4_into"]
 
 
 @njit(cache=True)
@@ -163,3 +164,15 @@ def integrate_twists(wMc: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         out[b, 3, 0] = out[b, 3, 1] = out[b, 3, 2] = 0.0
         out[b, 3, 3] = 1.0
     return out
+
+
+@njit(cache=True)
+def integrate_in_turn(wMc: np.ndarray, us: np.ndarray, dt: float) -> np.ndarray:
+    """Poses (n + 1, 4, 4) of one frame wMc (4, 4) moved by the twists us (n, 6) in turn, each held dt seconds
+    (:func:`integrate_twists` step after step; the first pose is wMc)."""
+    n = us.shape[0]
+    poses = np.empty((n + 1, 4, 4))
+    poses[0] = wMc
+    for j in range(n):
+        poses[j + 1] = integrate_twists(poses[j:j + 1], us[j:j + 1], dt)[0]
+    return poses

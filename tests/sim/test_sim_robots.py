@@ -345,6 +345,26 @@ def test_in_place_kinematic_step_equals_the_pure_one(arm: PandaRobot) -> None:
         assert np.array_equal(arm.camera_pose(), M1)
 
 
+def test_a_sequence_of_twists_equals_one_call_per_twist(arm: PandaRobot) -> None:
+    """_apply_sequence (one compiled call on the kinematic Panda and the free camera) is n _apply calls, bit for
+    bit, and leaves the robot in the same state."""
+    us = np.random.default_rng(12).uniform(-0.2, 0.2, (10, 6))
+    for robot, reset in ((arm, lambda r: r.reset(q=CONFIGS[1])), (FreeCamera(), lambda r: r.reset())):
+        reset(robot)
+        applied, poses = robot._apply_sequence(us, 0.004)
+        state = (robot.camera_pose(), robot.joint_velocities)
+        reset(robot)
+        ref_poses = [robot.camera_pose()]
+        ref_applied = []
+        for u in us:
+            ref_applied.append(robot._apply(u, 0.004)[0])
+            ref_poses.append(robot.camera_pose())
+        np.testing.assert_array_equal(applied, np.array(ref_applied))
+        np.testing.assert_array_equal(poses, np.array(ref_poses))
+        np.testing.assert_array_equal(state[0], robot.camera_pose())
+        np.testing.assert_array_equal(state[1], robot.joint_velocities)
+
+
 def test_reset_to_a_camera_pose(arm: PandaRobot) -> None:
     goal = DEFAULT_CAMERA_POSE @ exp_se3(np.array([0.05, -0.04, 0.1, 0.2, -0.1, 0.4]))
     wMc = arm.reset(wMc=goal)

@@ -201,18 +201,13 @@ class VisualInertialCalibEnv(VisualServoEnv):
         """The control step at the IMU rate: the commanded twist ramps from the previous command, the observer takes
         every IMU sample and the camera frame at the last one. Returns the mean applied twist and the frame.
 
-        The arm moves sub-step by sub-step (``robot._apply``: u_mid is a mean of checked twists); the true motion at
-        the IMU samples, the readings and the observer's updates then run in one compiled call each. The IMU
+        The arm moves sub-step by sub-step (``robot._apply_sequence``: u_mid is a mean of checked twists); the true
+        motion at the IMU samples, the readings and the observer's updates then run in one compiled call each. The IMU
         noise of the n samples is drawn at once before the frame's pixel noise, as sample by sample."""
         n = self.imu_substeps
         h = self.dt / n
         u_mid = self._u_prev + (u_new - self._u_prev) * self._ramp[:, None]
-        poses = np.empty((n + 1, 4, 4))
-        realised = np.empty((n, 6))
-        poses[0] = self.robot.camera_pose()
-        for j in range(n):
-            realised[j] = self.robot._apply(u_mid[j], h)[0]
-            poses[j + 1] = self.robot.camera_pose()
+        realised, poses = self.robot._apply_sequence(u_mid, h)
         # The true motion: the realised twist is constant within a sub-step, so the velocity change from the
         # previous sub-step is the sample's (mean) acceleration; the IMU is sampled at the middle of the sub-step,
         # as the observer's midpoint prediction assumes. Using the realised twists (not the commanded ramp) keeps

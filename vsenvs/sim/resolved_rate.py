@@ -34,6 +34,7 @@ __all__ = [
     "plan",
     "kinematic_step",
     "kinematic_step_into",
+    "kinematic_steps_into",
     "reaches",
 ]
 
@@ -374,6 +375,27 @@ def kinematic_step_into(O: np.ndarray, tail: np.ndarray, q: np.ndarray, M: np.nd
     M[:, :] = M1
     J[:, :] = J1
     return applied, limited
+
+
+@njit(cache=True)
+def kinematic_steps_into(O: np.ndarray, tail: np.ndarray, q: np.ndarray, M: np.ndarray, J: np.ndarray,
+                         qdot: np.ndarray, us: np.ndarray, dt: float, velocity_limits: np.ndarray,
+                         velocity_margin: float, lower: np.ndarray, upper: np.ndarray, damping: float,
+                         threshold: float, iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`kinematic_step_into` for n twists us (n, 6) in turn, each held dt seconds.
+
+    Returns ``(applied (n, 6), poses (n + 1, 4, 4))``: the twist realised over each step and the camera poses at
+    the start and at the end of every step.
+    """
+    n = us.shape[0]
+    applied = np.empty((n, 6))
+    poses = np.empty((n + 1, 4, 4))
+    poses[0] = M
+    for j in range(n):
+        applied[j] = kinematic_step_into(O, tail, q, M, J, qdot, us[j], dt, velocity_limits, velocity_margin, lower,
+                                         upper, damping, threshold, iterations)[0]
+        poses[j + 1] = M
+    return applied, poses
 
 
 @njit(cache=True)

@@ -54,7 +54,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_positive
 from vsenvs.geometry import check_pose, homogeneous, inverse, log_se3, rotation_about
-from vsenvs.se3_kernels import integrate_twists, rigid_between, se3_exp, se3_log
+from vsenvs.se3_kernels import integrate_in_turn, integrate_twists, rigid_between, se3_exp, se3_log
 from vsenvs.sim import resolved_rate as rr
 from vsenvs.sim.panda_kinematics import PandaKinematics
 from vsenvs.sim.simulation import Simulation
@@ -133,6 +133,17 @@ def _check_twist(u: object, dt: object) -> tuple[np.ndarray, float]:
     return as_array("u", u, (6,)), check_positive("dt", dt)
 
 
+def _apply_in_turn(robot: FreeCamera | PandaRobot, us: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``_apply_sequence`` by one ``_apply`` call per twist."""
+    n = us.shape[0]
+    applied, poses = np.empty((n, 6)), np.empty((n + 1, 4, 4))
+    poses[0] = robot._wMc
+    for j in range(n):
+        applied[j] = robot._apply(us[j], dt)[0]
+        poses[j + 1] = robot._wMc
+    return applied, poses
+
+
 class FreeCamera:
     """A free-flying camera with no arm and no limits, integrated with the SE(3) exponential map.
 
@@ -195,6 +206,14 @@ class FreeCamera:
         self._wMc = integrate_twists(self._wMc.reshape(1, 4, 4), u.reshape(1, 6), dt)[0]
         self._qdot = u.copy()
         return u.copy(), False
+
+    def _apply_sequence(self, us: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_apply` of checked twists us (n, 6) float64 in turn: ``(applied (n, 6), poses (n + 1, 4, 4))``,
+        the poses at the start and at the end of every step (one compiled call)."""
+        poses = integrate_in_turn(self._wMc, np.ascontiguousarray(us), dt)
+        self._wMc = poses[-1].copy()
+        self._qdot = us[-1].copy()
+        return us.copy(), poses
 
 
 class PandaRobot:
@@ -391,6 +410,18 @@ class PandaRobot:
         self._read_state()
         self._qdot = (self._q - q0) / dt
         return se3_log(rigid_between(M0, self._wMc)) / dt, cut
+
+    def _apply_sequence(self, us: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_apply` of checked twists us (n, 6) float64 in turn: ``(applied (n, 6), poses (n + 1, 4, 4))``,
+        the poses at the start and at the end of every step; in kinematic mode one compiled call for all n."""
+        if self.control_mode != "kinematic":
+            return _apply_in_turn(self, us, dt)
+        kin = self._kinematics
+        self._visuals_stale = True
+        return rr.kinematic_steps_into(kin.origins, kin.tail, self._q, self._wMc, self._J, self._qdot,
+                                       np.ascontiguousarray(us), dt, self.velocity_limits, _VELOCITY_MARGIN,
+                                       self.lower, self.upper, self.damping, self.manipulability_threshold,
+                                       self.corrector_iterations)
 
     def _dynamic_step(self, q0: np.ndarray, M0: np.ndarray, u_plan: np.ndarray, dt: float) -> None:
         """Resolved-rate control at the physics rate: before each sub-step, the velocity motors receive the joint
