@@ -32,8 +32,9 @@ One step of :meth:`PandaRobot.apply_camera_twist`:
    |w| = 0.5 rad/s, dt = 0.05 s from home: 2.4e-2 with Euler alone, 8.9e-4 after one correction, 5.1e-5 after
    two (the default ``corrector_iterations``), 4.4e-6 after three. No PyBullet call is made: the whole step
    (plan, corrections, forward kinematics, Jacobian) is one compiled kernel
-   (:func:`vsenvs.sim.resolved_rate.kinematic_step`, about 9 us on 2 cores; PyBullet's copy of the arm is only
-   put in place before an external render).
+   (:func:`vsenvs.sim.resolved_rate.kinematic_step`, about 4 us of computing on 2 cores, 5-6 us called from
+   Python, where it updates the arm's state in place; PyBullet's copy of the arm is only put in place before an
+   external render).
    Dynamic mode: velocity motors (``VELOCITY_CONTROL``, the URDF effort limits as maximal forces), gravity on,
    ``ceil(240 dt)`` equal physics sub-steps of at most 1/240 s per call; before each sub-step the motor targets
    are recomputed from a fresh Jacobian so that the camera follows the constant-twist path of the planned twist

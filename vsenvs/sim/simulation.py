@@ -645,7 +645,7 @@ class Simulation:
         are ``camera.pybullet_view_matrix(wMc)`` and ``camera.pybullet_projection_matrix(near, far)``, so the
         image agrees with ``camera.project`` (measured to about 0.3 px on small spheres).
 
-        Cost (median on 2 cores, four point markers): 0.18-0.26 ms at 84 x 84, 1.8 ms at 320 x 240, 6.7 ms at
+        Cost (median on 2 cores, four point markers): 0.12-0.26 ms at 84 x 84, 1.8 ms at 320 x 240, 6.7 ms at
         640 x 480; depth adds little. TinyRenderer's cost grows with pixels (an empty 84 x 84 frame costs
         0.11 ms) and with the triangles in the client (each point marker about 15 us at 84 x 84), which is why the
         arm lives in the other client. Building a marker costs more than rendering it, so :meth:`clear_targets`
