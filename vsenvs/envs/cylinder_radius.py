@@ -32,10 +32,11 @@ _CAP_COS = np.cos(np.linspace(0.0, 2.0 * np.pi, _CAP_SAMPLES, endpoint=False))
 _CAP_SIN = np.sin(np.linspace(0.0, 2.0 * np.pi, _CAP_SAMPLES, endpoint=False))
 
 
+@njit(cache=True)
 def _perpendicular_unit(a: np.ndarray) -> np.ndarray:
-    """A unit vector perpendicular to the unit vector a."""
+    """A unit vector (3,) perpendicular to the unit vector a (3,)."""
     e = cross3(a, np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
-    return e / np.linalg.norm(e)
+    return e / math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
 def _check_option_keys(options: dict[str, Any], accepted: tuple[str, ...]) -> None:
@@ -133,9 +134,7 @@ def _limbs_in_view(lines: np.ndarray, X: np.ndarray, a: np.ndarray, R: float, fx
             t = (rr * (-ax) + ra * rx) / det
             if lam <= 0.0 or abs(t) >= half:
                 return False
-    e = cross3(a, np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
-    ne = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-    e1 = e / ne
+    e1 = _perpendicular_unit(a)
     e2 = cross3(a, e1)
     for sign in (-1.0, 1.0):
         for i in range(cap_cos.shape[0]):
