@@ -266,7 +266,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         summary = self._step_summary()
-        features = np.empty(31)
+        features = np.empty(self._feature_space.shape[0])  # the layout of _feature_bounds
         features[:6] = self._imu_mean
         features[6:15] = summary.estimate
         features[15] = np.log10(1.0 + max(summary.delta, 0.0))
