@@ -23,7 +23,7 @@ def test_trajectories_equal_sync_vector_env(env_id: str, kwargs: dict, mode: str
                                                     "same_step": gym.vector.AutoresetMode.SAME_STEP}[mode])
     ob, ib = batched.reset(seed=11)
     os_, is_ = sync.reset(seed=11)
-    np.testing.assert_allclose(ob, os_, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(ob, os_)
     rng = np.random.default_rng(0)
     ends = 0
     for _ in range(250):
@@ -31,16 +31,18 @@ def test_trajectories_equal_sync_vector_env(env_id: str, kwargs: dict, mode: str
         a[:, 3:] *= 0.2  # keep the points in view long enough for episodes to end in success or time limit
         rb = batched.step(a)
         rs = sync.step(a)
-        np.testing.assert_allclose(rb[0], rs[0], rtol=0, atol=1e-9)
-        np.testing.assert_allclose(rb[1], rs[1], rtol=0, atol=1e-9)
+        # The copies run the single env's kernels: equal bit for bit, but the effort term (an einsum over the
+        # batch against the single env's dot product, 1e-17).
+        np.testing.assert_array_equal(rb[0], rs[0])
+        np.testing.assert_allclose(rb[1], rs[1], rtol=0, atol=1e-14)
         np.testing.assert_array_equal(rb[2], rs[2])
         np.testing.assert_array_equal(rb[3], rs[3])
         for key in ("estimation_error", "sigma_min", "is_success", "visible", "task_error"):
-            np.testing.assert_allclose(rb[4][key], rs[4][key], rtol=0, atol=1e-9, err_msg=key)
+            np.testing.assert_array_equal(rb[4][key], rs[4][key], err_msg=key)
         if mode == "same_step" and "final_obs" in rs[4]:
             done = rs[4]["_final_obs"]
             np.testing.assert_array_equal(rb[4]["_final_obs"], done)
-            np.testing.assert_allclose(rb[4]["final_obs"][done], np.stack(rs[4]["final_obs"][done]), atol=1e-9)
+            np.testing.assert_array_equal(rb[4]["final_obs"][done], np.stack(rs[4]["final_obs"][done]))
         ends += int(np.sum(rb[2] | rb[3]))
     assert ends > 5  # the comparison went through autoresets
     batched.close()

@@ -1,16 +1,18 @@
-"""Batched vector environments for the free-flying camera: N copies stepped in one set of numpy operations.
+"""Batched vector environments for the free-flying camera: N copies stepped together in compiled passes.
 
 ``make_vec("vsenvs/PointDepth-v0", num_envs=256)`` returns a :class:`gymnasium.vector.VectorEnv` whose copies have
 the semantics of ``gym.make("vsenvs/PointDepth-v0", robot="free", ...)`` (likewise for the reach environments:
 the same random draws from the same seeds, the same observer, reward, termination and time limit) and the
 seeding and autoreset of gymnasium's
 ``SyncVectorEnv`` (``reset(seed=s)`` seeds copy i with ``s + i``; ``autoreset_mode`` "next_step" by default, or
-"same_step"). The per-copy work is batched: the SE(3) integration of the camera poses, the projection of the
-points, the observer's RK4 sub-steps (each copy keeps its own number of sub-steps, as the single environment
-chooses it), the reward and the observation. Resets draw from each copy's own generator, one copy at a time.
+"same_step"). The per-copy work runs in two compiled passes over the copies made of the single environment's
+own kernels (action to twist, the SE(3) integration of the camera pose, the projection, the observer's RK4
+sub-steps with each copy's own number of sub-steps, the errors); the reward, the termination and the observation
+are numpy operations over the batch. Resets draw from each copy's own generator, one copy at a time.
 
 Trajectories equal those of ``SyncVectorEnv`` over ``gym.make(env_id, robot="free", ...)`` for the same seeds and
-actions to within floating-point rounding of batched linear algebra (tests/test_vector.py: 1e-12).
+actions bit for bit (observations, terminations, infos), the rewards to 1e-17 (the effort term is an einsum over
+the batch; tests/test_vector.py).
 
 Supported: ``vsenvs/PointDepth-v0``, ``vsenvs/IBVSReach-v0`` and ``vsenvs/ActiveIBVS-v0`` with
 ``obs_mode="features"``, ``measurement="projection"``, ``observer="active-sfm"`` (any ``dt``, ``pixel_noise``,
@@ -30,20 +32,24 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
 
 from vsenvs._checks import check_choice
+from vsenvs.envs.base import _action_twist
 from vsenvs.envs.ibvs_reach import (
     DEFAULT_CDMO,
     SQUARE_POINTS,
     ActiveIBVSEnv,
     IBVSReachEnv,
+    _image_error,
     draw_cMo,
     draw_common_initial_chi,
 )
-from vsenvs.envs.measure import measure_world_points, project_batch_into
+from vsenvs.envs.measure import _project, measure_world_points
 from vsenvs.envs.observers import DEFAULT_POINT_ALPHA
 from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
 from vsenvs.estimators.active_sfm import _RATE_STEP, ActiveSfMObserver
+from vsenvs.estimators.point_kernels import points_sigma_min, points_update_one
 from vsenvs.estimators.sfm_models import PerspectivePointsModel
 from vsenvs.se3_kernels import integrate_twists
 from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
@@ -54,6 +60,58 @@ SUPPORTED_ENV_IDS = ("vsenvs/PointDepth-v0", "vsenvs/IBVSReach-v0", "vsenvs/Acti
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 _NO_NOISE = np.zeros((0, 1, 2))
 _INFO_KEYS = ("estimation_error", "sigma_min", "is_success", "visible", "time", "task_error")
+
+
+@njit(cache=True)
+def _advance_copies(a: np.ndarray, go: np.ndarray, vmax: float, wmax: float, dt: float, wMc: np.ndarray,
+                    wP: np.ndarray, focal: np.ndarray, centre: np.ndarray, noise: np.ndarray, low: float,
+                    high_u: float, high_v: float, gains: tuple[float, float, float, float], max_step: float,
+                    max_substeps: int, rate_step: float, cP: np.ndarray, s: np.ndarray, visible: np.ndarray,
+                    twist: np.ndarray, t: np.ndarray, s_prev: np.ndarray, s_hat: np.ndarray,
+                    chi: np.ndarray) -> None:
+    """One step of the copies marked in ``go`` (B,), in place, with the kernels of the single environment: the
+    action a (B, 6) (clipped) to a twist (``base._action_twist``), the free camera's ``wMc exp(u dt)``, the
+    projection with the pixel noise (B, N, 2) (or an empty array), and, for a visible measurement, the observer's
+    update (``point_kernels.points_update_one``; gains = (alpha, damping, d2, d1_min)). The true camera-frame points
+    cP (B, N, 3) are written for every copy."""
+    empty = np.zeros((0, 2))
+    alpha, damping, d2, d1_min = gains
+    for b in range(wMc.shape[0]):
+        if go[b]:
+            u = _action_twist(a[b], vmax, wmax)[2]
+            wMc[b] = integrate_twists(wMc[b:b + 1], u.reshape(1, 6), dt)[0]
+            twist[b] = u
+            t[b] += dt
+        p, x, _, vis, _ = _project(wP[b], wMc[b], focal, centre, noise[b] if noise.shape[0] > 0 else empty, low,
+                                   high_u, high_v)
+        cP[b] = p
+        if go[b]:
+            s[b] = x
+            visible[b] = vis
+            if vis:
+                points_update_one(s_prev[b], s[b], twist[b], s_hat[b], chi[b], alpha, damping, d2, d1_min, dt,
+                                  max_step, max_substeps, rate_step)
+                s_prev[b] = s[b]
+
+
+@njit(cache=True)
+def _copy_errors(cP: np.ndarray, chi_hat: np.ndarray, s: np.ndarray, twist: np.ndarray, visible: np.ndarray,
+                 s_star: np.ndarray, reach: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(estimation error, sigma_min, task error)`` (B,) of every copy, with the formulas of the single environment
+    (``PointDepthEnv._estimation``, ``IBVSReachEnv._task``; the task error 0 for PointDepth)."""
+    B, N = cP.shape[0], cP.shape[1]
+    err, sigma, task = np.empty(B), np.zeros(B), np.zeros(B)
+    for b in range(B):
+        total = 0.0
+        for k in range(N):
+            c = 1.0 / cP[b, k, 2]
+            total += abs((chi_hat[b, k] - c) / c)
+        err[b] = total / N
+        if visible[b]:
+            sigma[b] = points_sigma_min(s[b], twist[b])
+        if reach:
+            task[b] = _image_error(cP[b], s_star[b])
+    return err, sigma, task
 
 
 def make_vec(env_id: str, num_envs: int, robot: str = "free", autoreset_mode: str = "next_step",
@@ -193,28 +251,15 @@ class BatchedPointDepthEnv(VectorEnv):
             self._observer_params = (obs.alpha, obs.damping, obs.d2, obs.d1_min, obs.max_step, obs.max_substeps)
         return self._observer_params
 
-    def _update_observer(self, active: np.ndarray) -> None:
-        """RK4 sub-steps of :class:`~vsenvs.estimators.active_sfm.ActiveSfMObserver` for the copies in ``active``,
-        from the previous measurement to ``self._s`` under ``self._twist`` (in place)."""
-        alpha, damping, d2, d1_min, max_step, max_sub = self._observer_settings()
-        self._model._batched_update(self._s_prev, self._s, self._twist, self._s_hat, self._chi, active, self.dt,
-                                    (alpha, damping, d2, d1_min), max_step, max_sub, _RATE_STEP)
-        self._s_prev[active] = self._s[active]
-
-    def _measure(self, copies: np.ndarray) -> None:
-        """Project every copy's points (the true camera-frame points ``self._cP`` of all copies) and measure the
-        copies in ``copies`` (``self._s``, ``self._visible``): the compiled projection of the single environment,
-        one pose after the other, with each copy's pixel noise drawn from its own generator."""
-        cam, B, N = self.camera, self.num_envs, self.n_points
+    def _noise(self, copies: np.ndarray) -> np.ndarray:
+        """Pixel noise (B, N, 2) of the copies in ``copies``, each drawn from its own generator, or an empty array."""
         noise_px = self._proto.pixel_noise
-        noise = _NO_NOISE
-        if noise_px > 0.0:
-            noise = np.zeros((B, N, 2))
-            for i in np.flatnonzero(copies):
-                noise[i] = self._rngs[i].normal(0.0, noise_px, size=(N, 2))
-        m = self._proto.border_margin
-        project_batch_into(self._wP, self._wMc, copies, cam.focal, cam.principal_point, noise, -0.5 + m,
-                           cam.width - 0.5 - m, cam.height - 0.5 - m, self._cP, self._s, self._visible)
+        if noise_px <= 0.0:
+            return _NO_NOISE
+        noise = np.zeros((self.num_envs, self.n_points, 2))
+        for i in np.flatnonzero(copies):
+            noise[i] = self._rngs[i].normal(0.0, noise_px, size=(self.n_points, 2))
+        return noise
 
     def step(self, actions: np.ndarray):
         a = np.asarray(actions, dtype=np.float64)
@@ -232,20 +277,14 @@ class BatchedPointDepthEnv(VectorEnv):
         for i in np.flatnonzero(resetting):
             self._reset_copy(i, None)
         go = ~resetting
-        # Action -> twist, exactly as VisualServoEnv.action_to_twist.
-        v = a[:, :3] * self.vmax
-        speed = np.sqrt(np.einsum("bi,bi->b", v, v))
-        over = speed > self.vmax
-        v = np.where(over[:, None], v * (self.vmax / np.where(over, speed, 1.0))[:, None], v)
-        u = np.concatenate([v, a[:, 3:] * self.wmax], axis=1)
-        # Free camera: wMc @ exp(u dt), re-orthonormalised.
-        self._wMc[go] = integrate_twists(self._wMc[go], np.ascontiguousarray(u[go]), self.dt)
-        self._twist[go] = u[go]
-        self._t[go] += self.dt
-        self._measure(go)
-        self._update_observer(go & self._visible)
-        err, sigma = self._estimation()
-        task = self._task_error()
+        # Action -> twist, pose, measurement and observer of every stepping copy, in one compiled pass.
+        cam, m = self.camera, self._proto.border_margin
+        alpha, damping, d2, d1_min, max_step, max_sub = self._observer_settings()
+        _advance_copies(a, go, self.vmax, self.wmax, self.dt, self._wMc, self._wP, cam.focal, cam.principal_point,
+                        self._noise(go), -0.5 + m, cam.width - 0.5 - m, cam.height - 0.5 - m,
+                        (alpha, damping, d2, d1_min), max_step, max_sub, _RATE_STEP, self._cP, self._s,
+                        self._visible, self._twist, self._t, self._s_prev, self._s_hat, self._chi)
+        err, sigma, task = self._errors()
         w = self.weights
         effort = -w["effort"] * np.einsum("bi,bi->b", a, a) / 6.0
         vis = -w["visibility"] * np.where(self._visible, 0.0, 1.0)
@@ -277,24 +316,9 @@ class BatchedPointDepthEnv(VectorEnv):
         self._autoreset = done
         return obs, rewards, terminated, truncated, infos
 
-    def _estimation(self) -> tuple[np.ndarray, np.ndarray]:
-        chi = 1.0 / self._cP[..., 2]
-        err = np.mean(np.abs(self._chi - chi) / chi, axis=1)
-        r = self._s * self._twist[:, None, 2:3] - self._twist[:, None, :2]
-        sigma = np.where(self._visible, np.min(np.sum(r * r, axis=2), axis=1), 0.0)
-        return err, sigma
-
-    def _task_error(self) -> np.ndarray:
-        """||s - s*|| on the true (noise-free) projection, as IBVSReachEnv._task; 0 for estimation-only envs."""
-        if not self._reach:
-            return np.zeros(self.num_envs)
-        cP = self._cP
-        Z = cP[..., 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xy = cP[..., :2] / np.where(Z > 0.0, Z, np.nan)[..., None]
-        d = xy.reshape(self.num_envs, -1) - self._s_star
-        finite = np.all(np.isfinite(d), axis=1)
-        return np.where(finite, np.sqrt(np.einsum("bi,bi->b", np.nan_to_num(d), np.nan_to_num(d))), 2.0)
+    def _errors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(estimation error, sigma_min, task error) (B,) at the current state of every copy."""
+        return _copy_errors(self._cP, self._chi, self._s, self._twist, self._visible, self._s_star, self._reach)
 
     def _observation(self) -> np.ndarray:
         s = np.nan_to_num(self._s.reshape(self.num_envs, -1), nan=0.0)
@@ -308,11 +332,7 @@ class BatchedPointDepthEnv(VectorEnv):
     def _infos(self, success: np.ndarray | None = None,
                values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
         """Info arrays; ``values`` = (estimation error, sigma_min, task error) when the step already has them."""
-        if values is None:
-            err, sigma = self._estimation()
-            task = self._task_error()
-        else:
-            err, sigma, task = values
+        err, sigma, task = self._errors() if values is None else values
         arrays = {"estimation_error": err, "sigma_min": sigma,
                   "is_success": np.zeros(self.num_envs, dtype=bool) if success is None else success.copy(),
                   "visible": self._visible.copy(), "time": self._t.copy(), "task_error": task}
