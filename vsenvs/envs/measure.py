@@ -14,8 +14,7 @@ from numba import njit
 
 from vsenvs.camera import PinholeCamera
 
-__all__ = ["project_points", "project_world_points", "measure_world_points", "project_batch_into", "detect_markers",
-           "marker_mask"]
+__all__ = ["project_points", "project_world_points", "measure_world_points", "detect_markers", "marker_mask"]
 
 
 def project_points(camera: PinholeCamera, cP: np.ndarray, noise_px: float, rng: np.random.Generator,
@@ -95,31 +94,6 @@ def _project(wP: np.ndarray, wMc: np.ndarray, focal: np.ndarray, centre: np.ndar
     for i in range(2):
         centroid[i] = centroid[i] / n if visible else np.nan
     return cP, xy, uv, visible, centroid
-
-
-@njit(cache=True)
-def project_batch_into(wP: np.ndarray, wMc: np.ndarray, copies: np.ndarray, focal: np.ndarray, centre: np.ndarray,
-                       noise: np.ndarray, low: float, high_u: float, high_v: float, cP: np.ndarray, xy: np.ndarray,
-                       visible: np.ndarray) -> None:
-    """The projection of :func:`measure_world_points` for B copies at once, into the given arrays.
-
-    Args:
-        wP: (B, N, 3) world points, m; wMc: (B, 4, 4) camera poses.
-        copies: (B,) bool, the copies whose measurement (xy, visible) is written; cP is written for every copy.
-        focal, centre: (2,) ``(fx, fy)`` and ``(cx, cy)`` in pixels.
-        noise: (B, N, 2) pixel noise added to the measured copies, or an empty (0, N, 2) array for none.
-        low, high_u, high_v: the visibility bounds in pixels (``-0.5 + margin``, ``W - 0.5 - margin``, ...).
-        cP: (B, N, 3) out, true camera-frame points; xy: (B, N, 2) out, measured normalized points (NaN behind
-            the camera); visible: (B,) out.
-    """
-    empty = np.zeros((0, 2))
-    for b in range(wP.shape[0]):
-        p, x, _, vis, _ = _project(wP[b], wMc[b], focal, centre, noise[b] if noise.shape[0] > 0 else empty,
-                                   low, high_u, high_v)
-        cP[b] = p
-        if copies[b]:
-            xy[b] = x
-            visible[b] = vis
 
 
 def marker_mask(rgb: np.ndarray, color: tuple[float, float, float]) -> np.ndarray:

@@ -4,8 +4,9 @@ The observer of :class:`~vsenvs.estimators.active_sfm.ActiveSfMObserver` with th
 for :class:`~vsenvs.estimators.sfm_models.PerspectivePointsModel`: every point ``(x, y, chi = 1/Z)`` evolves on its
 own, with ``H_k = d2 I + (d1_k - d2) r_k r_k^T / |r_k|^2``, ``r_k = Omega_k = (x vz - vx, y vz - vy)`` and
 ``d1_k = max(2 zeta sqrt(alpha) |r_k|, d1_min)``. :func:`points_rhs` evaluates that right-hand side,
-:func:`points_update` runs one whole ``update`` (sub-step count, interpolated measurement, RK4) for a batch of
-observers at once (one observer per row; the batched vector environment passes all its copies).
+:func:`points_update_one` runs one whole ``update`` (sub-step count, interpolated measurement, RK4) in place (the
+single environment calls it once per step, the batched vector environment once per copy), :func:`plane_fit` fits
+the plane of the plane-from-points observer.
 """
 
 from __future__ import annotations
@@ -15,8 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["points_rhs", "points_update", "points_update_one", "points_sigma_min", "plane_fit", "mode_rate",
-           "TINY2"]
+__all__ = ["points_rhs", "points_update_one", "points_sigma_min", "plane_fit", "mode_rate", "TINY2"]
 
 TINY2 = 1e-24  # |r_k|^2 below this: the row is not excited and its block of H is d2 I
 
@@ -143,26 +143,6 @@ def points_update_one(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.n
     s_hat[:] = new_s
     chi[:] = new_c
     return n, points_sigma_min(s1, u)
-
-
-@njit(cache=True)
-def points_update(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
-                  active: np.ndarray, alpha: float, damping: float, d2: float, d1_min: float, dt: float,
-                  max_step: float, max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`points_update_one` of the B observers marked in ``active`` (B,), in place: s0, s1 (B, N, 2),
-    u (B, 6), s_hat (B, 2N), chi (B, N); the other rows are left unchanged.
-
-    Returns:
-        ``(substeps (B,), sigma_min (B,))``, 0 for the rows not updated.
-    """
-    B = s0.shape[0]
-    steps = np.zeros(B, dtype=np.int64)
-    sig_min = np.zeros(B)
-    for b in range(B):
-        if active[b]:
-            steps[b], sig_min[b] = points_update_one(s0[b], s1[b], u[b], s_hat[b], chi[b], alpha, damping, d2,
-                                                     d1_min, dt, max_step, max_substeps, rate_step)
-    return steps, sig_min
 
 
 @njit(cache=True)

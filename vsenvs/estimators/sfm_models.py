@@ -48,7 +48,6 @@ from vsenvs.estimators.point_kernels import (
     plane_fit,
     points_rhs,
     points_sigma_min,
-    points_update,
     points_update_one,
 )
 from vsenvs.estimators.radius_kernels import radius_update_one
@@ -443,16 +442,6 @@ class PerspectivePointsModel(SfMModel):
         alpha, damping, d2, d1_min = gains
         return points_update_one(s0, s1, u, s_hat, chi, alpha, damping, d2, d1_min, dt, max_step, max_substeps,
                                  rate_step)
-
-    def _batched_update(self, s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.ndarray, chi: np.ndarray,
-                        active: np.ndarray, dt: float, gains: tuple[float, float, float, float], max_step: float,
-                        max_substeps: int, rate_step: float) -> tuple[np.ndarray, np.ndarray]:
-        """The whole observer update with the assigned gain for the B observers marked in ``active`` (B,), in
-        place (compiled). s0, s1: (B, N, 2); u: (B, 6); s_hat: (B, 2N); chi: (B, N). Returns ``(substeps (B,),
-        sigma_min (B,))`` (:func:`~vsenvs.estimators.point_kernels.points_update`)."""
-        alpha, damping, d2, d1_min = gains
-        return points_update(s0, s1, u, s_hat, chi, active, alpha, damping, d2, d1_min, dt, max_step, max_substeps,
-                             rate_step)
 
     def _sigma_min_grad(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:
         rows = self._rows(s, v)
