@@ -174,8 +174,9 @@ class VisualInertialCalibEnv(VisualServoEnv):
         self._pose_meas = self._camera_pose_from(uv) if visible else None
         return Measurement(s=xy.reshape(-1), visible=visible, centroid=centroid, pixels=uv)
 
-    def _camera_pose_from(self, uv: np.ndarray) -> np.ndarray:
-        """Camera pose in the world from the measured target pixels (PnP); exact without noise or detection."""
+    def _camera_pose_from(self, uv: np.ndarray) -> np.ndarray | None:
+        """Camera pose (4, 4) in the world from the measured target pixels (PnP), None when PnP fails; exact without
+        noise or detection."""
         if self.measurement == "projection" and self.pixel_noise == 0.0:
             return self.robot.camera_pose()
         ok, rvec, tvec = cv2.solvePnP(TARGET_POINTS, uv.astype(np.float64), self.camera.K, None,
