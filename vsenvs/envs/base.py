@@ -58,6 +58,11 @@ class Measurement:
     centroid: np.ndarray
     pixels: np.ndarray
 
+    def finite_s(self) -> np.ndarray:
+        """``s`` for an observation: a visible measurement as it is (it is finite), otherwise NaN entries (a
+        feature behind the camera or lost) read 0."""
+        return self.s if self.visible else np.nan_to_num(self.s, nan=0.0)
+
 
 def as_camera(camera: PinholeCamera | dict | None) -> PinholeCamera:
     """The camera of an environment argument: a PinholeCamera, a dict of its fields, or a dict of

@@ -184,7 +184,7 @@ class IBVSReachEnv(PointDepthEnv):
         return ok
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        s = self._observed_points(meas)
+        s = meas.finite_s()
         z_hat = np.minimum(self._z_hat, 5.0)
         return np.concatenate([s, s - self.desired_features, z_hat, self._scaled_twist()])
 

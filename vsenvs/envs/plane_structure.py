@@ -310,7 +310,7 @@ class PlaneStructureEnv(VisualServoEnv):
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         plane = np.clip(self._plane_hat, -10.0, 10.0)
         if self.features == "points":
-            s = meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)  # a visible measurement is finite
+            s = meas.finite_s()
             chi_hat = self._chi_hat
             with np.errstate(divide="ignore"):
                 z_hat = np.where(chi_hat > 1e-6, 1.0 / np.maximum(chi_hat, 1e-6), np.inf)

@@ -191,13 +191,9 @@ class PointDepthEnv(VisualServoEnv):
         return (float(self.structure_model.sigma_min(self._meas.s, v)),
                 np.asarray(self.structure_model.sigma_min_grad(self._meas.s, v), dtype=np.float64))
 
-    def _observed_points(self, meas: Measurement) -> np.ndarray:
-        """The measured points for the observation: NaN (a point behind the camera) reads 0."""
-        return meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)
-
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         z_hat = np.minimum(self._z_hat, 5.0)
-        return np.concatenate([self._observed_points(meas), z_hat, self._scaled_twist()])
+        return np.concatenate([meas.finite_s(), z_hat, self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         z_hat = self._z_hat.copy()

@@ -300,7 +300,7 @@ class SphereRadiusEnv(VisualServoEnv):
         return observers.radius_estimate(self.observer)
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
-        s = meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)  # a visible measurement is finite
+        s = meas.finite_s()
         r_hat = min(max(self._radius_estimate(), 0.0), 1.0)
         return np.concatenate([s, [r_hat], self._scaled_twist()])
 

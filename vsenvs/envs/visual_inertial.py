@@ -272,7 +272,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
         features[6:15] = summary.estimate
         features[15] = np.log10(1.0 + max(summary.delta, 0.0))
         features[16] = summary.k3
-        features[17:25] = meas.s if meas.visible else np.nan_to_num(meas.s, nan=0.0)  # a visible one is finite
+        features[17:25] = meas.finite_s()
         features[25:] = self._scaled_twist()
         return features
 
