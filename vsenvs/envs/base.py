@@ -289,7 +289,7 @@ class VisualServoEnv(gym.Env):
         self._spawn(options)
         self._meas = self._measure()
         self._reset_observer()
-        info = self._info(self._meas, terms=None, estimation=self._estimation(), task=self._task(self._meas))
+        info = self._info(self._meas, None, False, self._estimation(), self._task(self._meas))
         return self._observation(self._meas), info
 
     def step(self, action: np.ndarray):
@@ -310,7 +310,7 @@ class VisualServoEnv(gym.Env):
             self._hold = 0.0
         success = self._hold >= self.success_hold_time - 1e-9
         failure = not meas.visible
-        info = self._info(meas, terms, success=success, estimation=estimation, task=task)
+        info = self._info(meas, terms, success, estimation, task)
         return self._observation(meas), reward, bool(success or failure), False, info
 
     @staticmethod
@@ -354,10 +354,12 @@ class VisualServoEnv(gym.Env):
     def _render_obs(self) -> np.ndarray:
         return self.sim.render(self.obs_camera, self.robot.camera_pose())
 
-    def _info(self, meas: Measurement, terms: dict[str, float] | None, success: bool = False,
-              estimation: tuple | None = None, task: tuple | None = None) -> dict[str, Any]:
-        est_err, estimate, true_value, sigma_min = self._estimation() if estimation is None else estimation
-        task_err, desired = self._task(meas) if task is None else task
+    def _info(self, meas: Measurement, terms: dict[str, float] | None, success: bool, estimation: tuple,
+              task: tuple) -> dict[str, Any]:
+        """The info dict of a step (``terms`` None at reset: every reward term 0) from the step's
+        :meth:`_estimation` and :meth:`_task`."""
+        est_err, estimate, true_value, sigma_min = estimation
+        task_err, desired = task
         if terms is None:
             terms = {name: 0.0 for name in self.reward_term_names}
         info = {
