@@ -16,6 +16,7 @@ from vsenvs.envs.measure import ellipse_from_mask, marker_mask, mask_touches_bor
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import SphereModel
 from vsenvs.features import sphere_feature_from_ellipse
+from vsenvs.features.sphere import feature_from_ellipse
 
 __all__ = ["SphereRadiusEnv", "SPHERE_RGBA", "perturb_ellipse", "ellipse_in_image"]
 
@@ -38,10 +39,8 @@ def ellipse_in_image(ellipse: np.ndarray, camera: PinholeCamera, margin: float) 
     The ellipse ``(q - g)^T (4 N)^-1 (q - g) <= 1`` touches its bounding box ``g +- 2 (sqrt(n20), sqrt(n02))``, so it
     is inside the image exactly when the box is.
     """
-    g = ellipse[:2]
-    half = 2.0 * np.sqrt(np.maximum(ellipse[[2, 4]], 0.0))
-    corners = camera.normalized_to_pixel(np.stack([g - half, g + half]))
-    return bool(np.all(camera.in_image(corners, margin=margin)))
+    return _ellipse_visible(np.ascontiguousarray(ellipse, dtype=np.float64), camera.focal, camera.principal_point,
+                            -0.5 + margin, camera.width - 0.5 - margin, camera.height - 0.5 - margin)
 
 
 @njit(cache=True)
@@ -67,28 +66,26 @@ def _sphere_view(wC: np.ndarray, wMc: np.ndarray, R: float) -> tuple[np.ndarray,
 
 
 @njit(cache=True)
-def _ellipse_measure(ellipse: np.ndarray, focal: np.ndarray, centre: np.ndarray, low: float, high_u: float,
-                     high_v: float) -> tuple[bool, bool, np.ndarray]:
-    """``(visible, ok, s)`` of a measured ellipse (5,): visible as :func:`ellipse_in_image` for the bounds in pixels
-    (``-0.5 + margin``, ``W - 0.5 - margin``, ``H - 0.5 - margin``); ok and s (3,) as
-    :func:`vsenvs.features.sphere_feature_from_ellipse` (ok False where it raises: no positive definite
-    second-order part)."""
-    gx, gy, n20, n11, n02 = ellipse[0], ellipse[1], ellipse[2], ellipse[3], ellipse[4]
-    hx, hy = 2.0 * math.sqrt(max(n20, 0.0)), 2.0 * math.sqrt(max(n02, 0.0))
-    visible = True
+def _ellipse_visible(ellipse: np.ndarray, focal: np.ndarray, centre: np.ndarray, low: float, high_u: float,
+                     high_v: float) -> bool:
+    """:func:`ellipse_in_image` for the bounds in pixels (``-0.5 + margin``, ``W - 0.5 - margin``,
+    ``H - 0.5 - margin``)."""
+    gx, gy = ellipse[0], ellipse[1]
+    hx, hy = 2.0 * math.sqrt(max(ellipse[2], 0.0)), 2.0 * math.sqrt(max(ellipse[4], 0.0))
     for x, y in ((gx - hx, gy - hy), (gx + hx, gy + hy)):
         u, v = centre[0] + focal[0] * x, centre[1] + focal[1] * y
         if not (low <= u <= high_u and low <= v <= high_v):
-            visible = False
-    s = np.full(3, np.nan)
-    if not (n20 > 0.0 and n02 > 0.0 and n20 * n02 - n11 * n11 > 0.0):
-        return visible, False, s
-    g2 = gx * gx + gy * gy
-    den = 4.0 * (n20 * gy * gy + n02 * gx * gx - 2.0 * n11 * gx * gy)
-    h2 = g2 / den if g2 > 1e-14 * (n20 + n02) else 1.0 / (2.0 * (n20 + n02))
-    k = math.sqrt(h2 + 1.0)
-    s[0], s[1], s[2] = gx * h2 / k, gy * h2 / k, k
-    return visible, True, s
+            return False
+    return True
+
+
+@njit(cache=True)
+def _ellipse_measure(ellipse: np.ndarray, focal: np.ndarray, centre: np.ndarray, low: float, high_u: float,
+                     high_v: float) -> tuple[bool, bool, np.ndarray]:
+    """``(visible, ok, s)`` of a measured ellipse (5,) in one call: :func:`_ellipse_visible` and
+    :func:`vsenvs.features.sphere.feature_from_ellipse`."""
+    ok, s = feature_from_ellipse(ellipse)
+    return _ellipse_visible(ellipse, focal, centre, low, high_u, high_v), ok, s
 
 
 def perturb_ellipse(ellipse: np.ndarray, camera: PinholeCamera, noise_px: float,

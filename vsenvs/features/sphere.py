@@ -12,7 +12,10 @@ interaction matrix ``[-I3/R, [s]x]`` is linear in the unknown ``1/R`` and s itse
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_positive
 from vsenvs.features.ellipse import ProjectedEllipse, ellipse_from_conic
@@ -93,12 +96,25 @@ def sphere_feature_from_ellipse(ellipse: np.ndarray) -> np.ndarray:
     Returns:
         (3,) s.
     """
-    gx, gy, n20, n11, n02 = as_array("ellipse", ellipse, (5,))
-    if n20 <= 0.0 or n02 <= 0.0 or n20 * n02 - n11 * n11 <= 0.0:
-        raise ValueError(f"ellipse must have a positive definite second-order part, got {[gx, gy, n20, n11, n02]}")
+    ellipse = as_array("ellipse", ellipse, (5,))
+    ok, s = feature_from_ellipse(ellipse)
+    if not ok:
+        raise ValueError(f"ellipse must have a positive definite second-order part, got {ellipse.tolist()}")
+    return s
+
+
+@njit(cache=True)
+def feature_from_ellipse(ellipse: np.ndarray) -> tuple[bool, np.ndarray]:
+    """The core of :func:`sphere_feature_from_ellipse` for an unchecked ellipse (5,): ``(ok, s (3,))``, ok False (s
+    NaN) when the second-order part is not positive definite."""
+    gx, gy, n20, n11, n02 = ellipse[0], ellipse[1], ellipse[2], ellipse[3], ellipse[4]
+    s = np.full(3, np.nan)
+    if not (n20 > 0.0 and n02 > 0.0 and n20 * n02 - n11 * n11 > 0.0):
+        return False, s
     g2 = gx * gx + gy * gy
     den = 4.0 * (n20 * gy * gy + n02 * gx * gx - 2.0 * n11 * gx * gy)
     # den = 4 g^T adj(N) g > 0 for g != 0; below this the ratio is dominated by round-off: use the circle formula.
     h2 = g2 / den if g2 > 1e-14 * (n20 + n02) else 1.0 / (2.0 * (n20 + n02))
-    k = np.sqrt(h2 + 1.0)
-    return np.array([gx * h2 / k, gy * h2 / k, k])
+    k = math.sqrt(h2 + 1.0)
+    s[0], s[1], s[2] = gx * h2 / k, gy * h2 / k, k
+    return True, s
