@@ -47,9 +47,9 @@ from vsenvs.envs.ibvs_reach import (
 )
 from vsenvs.envs.measure import _project, measure_world_points
 from vsenvs.envs.observers import DEFAULT_POINT_ALPHA
-from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
+from vsenvs.envs.point_depth import PointDepthEnv, _depth_errors, draw_initial_factor
 from vsenvs.estimators.active_sfm import _RATE_STEP, ActiveSfMObserver
-from vsenvs.estimators.point_kernels import points_sigma_min, points_update_one
+from vsenvs.estimators.point_kernels import points_update_one
 from vsenvs.estimators.sfm_models import PerspectivePointsModel
 from vsenvs.se3_kernels import integrate_twists
 from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
@@ -99,16 +99,12 @@ def _copy_errors(cP: np.ndarray, chi_hat: np.ndarray, s: np.ndarray, twist: np.n
                  s_star: np.ndarray, reach: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(estimation error, sigma_min, task error)`` (B,) of every copy, with the formulas of the single environment
     (``PointDepthEnv._estimation``, ``IBVSReachEnv._task``; the task error 0 for PointDepth)."""
-    B, N = cP.shape[0], cP.shape[1]
+    B = cP.shape[0]
     err, sigma, task = np.empty(B), np.zeros(B), np.zeros(B)
     for b in range(B):
-        total = 0.0
-        for k in range(N):
-            c = 1.0 / cP[b, k, 2]
-            total += abs((chi_hat[b, k] - c) / c)
-        err[b] = total / N
+        err[b], _, _, _, sig = _depth_errors(chi_hat[b], cP[b], s[b], twist[b])
         if visible[b]:
-            sigma[b] = points_sigma_min(s[b], twist[b])
+            sigma[b] = sig
         if reach:
             task[b] = _image_error(cP[b], s_star[b])
     return err, sigma, task
