@@ -35,8 +35,7 @@ def _depth_errors(chi_hat: np.ndarray, cP: np.ndarray, s: np.ndarray, v: np.ndar
     Z_hat = 1/chi_hat (inf where chi_hat <= 1e-6 1/m):
     ``(mean_k |chi_hat_k - chi_k| / chi_k, chi (N,), Z_hat (N,), mean_k clip(Z_hat_k, 0.05, 10), sigma_min)``,
     sigma_min being the observability ``min_k |(x_k vz - vx, y_k vz - vy)|^2`` at the measured points s (2N,) or
-    (N, 2) for
-    the linear velocity v (3,) (MATH.md section 3)."""
+    (N, 2) for the linear velocity v (3,) (MATH.md section 3)."""
     n = chi_hat.shape[0]
     chi, z_hat = np.empty(n), np.empty(n)
     total = centroid = 0.0

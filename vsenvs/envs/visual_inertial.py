@@ -14,7 +14,7 @@ from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, measure_world_points
 from vsenvs.estimators.attitude import VisualInertialEstimate, VisualInertialObserver
 from vsenvs.estimators.vi_kernels import rotation_error_deg, theta_u_deg
-from vsenvs.geometry import exp_so3, homogeneous, inverse, rotation_about, theta_u
+from vsenvs.geometry import exp_so3, homogeneous, inverse, rotation_about
 from vsenvs.se3_kernels import mul4, rigid_between, se3_exp, se3_log
 from vsenvs.sim import DEFAULT_BPC, Imu
 
@@ -25,7 +25,6 @@ TARGET_POINTS = np.array([[-0.1, -0.075, 0.0], [0.1, -0.075, 0.0], [0.1, 0.075, 
 MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)
 #: Scales that normalise the three estimation errors (the expected size of the initial errors).
 ROTATION_SCALE_DEG = 5.0
-_IDENTITY = np.eye(4)
 
 
 class VisualInertialCalibEnv(VisualServoEnv):
@@ -145,7 +144,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
         # The plate faces the camera (its +z_o side towards the camera), 0.6 m ahead.
         cMo = homogeneous(rotation_about("x", np.pi), np.array([0.0, 0.0, 0.6]))
         self._wMo = self.robot.camera_pose() @ cMo
-        self._wP = (self._wMo[:3, :3] @ TARGET_POINTS.T).T + self._wMo[:3, 3]
+        self._wP = np.ascontiguousarray((self._wMo[:3, :3] @ TARGET_POINTS.T).T + self._wMo[:3, 3])
         self.sim.add_plane("target", self._wMo, size=(0.3, 0.22), points=TARGET_POINTS[:, :2], point_radius=0.012,
                            point_rgba=MARKER_RGBA)
         self._u_prev = np.zeros(6)
@@ -154,17 +153,13 @@ class VisualInertialCalibEnv(VisualServoEnv):
         self._pose_meas: np.ndarray | None = None
         # The truth is constant over the episode: packed once (as info["true_value"]).
         self._true_bRc = self.imu.bRc
-        self._truth = self._pack(self._true_bRc, self.imu.gyro_bias, self.imu.accel_bias)
+        self._truth = _pack(self._true_bRc, self.imu.gyro_bias, self.imu.accel_bias)
         self._summary: _StepSummary | None = None
 
-    def _points_camera(self) -> np.ndarray:
-        wMc = self.robot.camera_pose()
-        return (self._wP - wMc[:3, 3]) @ wMc[:3, :3]
-
     def _measure(self) -> Measurement:
-        # The projection of the camera-frame points (project_points), with the centroid of the same pass.
-        _, xy, uv, visible, centroid = measure_world_points(self.camera, self._points_camera(), _IDENTITY,
-                                                            self.pixel_noise, self.np_random, self.border_margin)
+        # the true camera-frame points are kept for the info of this step
+        self._cP, xy, uv, visible, centroid = measure_world_points(
+            self.camera, self._wP, self.robot.camera_pose(), self.pixel_noise, self.np_random, self.border_margin)
         if self.measurement == "image" and visible:
             rgb = self.sim.render(self.camera, self.robot.camera_pose())
             uv, visible = detect_markers(rgb, MARKER_RGBA, uv)
@@ -229,10 +224,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
         the reward, the estimation, the observation and the info all read it)."""
         if self._summary is None:
             est, imu = self.observer.estimate, self.imu
-            estimate = np.empty(9)
-            theta_u_deg(est.bRc, estimate[:3])
-            estimate[3:6] = est.gyro_bias
-            estimate[6:] = est.accel_bias
+            estimate = _pack(est.bRc, est.gyro_bias, est.accel_bias)
             rot_err = rotation_error_deg(self._true_bRc, est.bRc)
             gyro_err = float(np.linalg.norm(est.gyro_bias - self._truth[3:6]))
             accel_err = float(np.linalg.norm(est.accel_bias - self._truth[6:]))
@@ -257,10 +249,6 @@ class VisualInertialCalibEnv(VisualServoEnv):
             "visibility": -w["visibility"] * (0.0 if visible else 1.0),
         }
 
-    @staticmethod
-    def _pack(bRc: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.degrees(theta_u(bRc)), gyro_bias, accel_bias])
-
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         summary = self._step_summary()
         return max(summary.errors), summary.estimate.copy(), self._truth.copy(), summary.delta
@@ -278,7 +266,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         summary = self._step_summary()
-        depths = self._points_camera()[:, 2].copy()
+        depths = self._cP[:, 2].copy()
         return {
             "depths": depths,
             "rotation_error_deg": summary.rotation_error_deg,
@@ -288,6 +276,15 @@ class VisualInertialCalibEnv(VisualServoEnv):
             "k3": summary.k3,
             "centroid_depth": float(np.add.reduce(depths)) / depths.shape[0],  # np.mean's sum and division
         }
+
+
+def _pack(bRc: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray) -> np.ndarray:
+    """(9,) ``(theta-u of bRc in degrees, gyro bias rad/s, accelerometer bias m/s^2)``: info's estimate and truth."""
+    out = np.empty(9)
+    theta_u_deg(bRc, out[:3])
+    out[3:6] = gyro_bias
+    out[6:] = accel_bias
+    return out
 
 
 class _StepSummary(NamedTuple):
