@@ -99,7 +99,7 @@ def test_reward_terms_sum_and_the_documented_values() -> None:
     terms = info["reward_terms"]
     assert set(terms) == {"task", "estimation", "effort", "collision"}
     assert reward == sum(terms.values())
-    assert terms["task"] == pytest.approx(-2.0 * info["task_error"] / d0)
+    assert terms["task"] == pytest.approx(-2.0 * min(info["task_error"] / d0, 3.0))
     assert terms["effort"] == pytest.approx(-0.5 * float(action @ action) / 2.0, rel=1e-6)
     assert terms["estimation"] == pytest.approx(-(min(info["pose_error"], 1.0) + info["map_error"]))
     assert terms["collision"] == 0.0
@@ -111,12 +111,13 @@ def test_collision_and_success_terminate() -> None:
     landmarks = np.array([[1.0, 0.0], [3.0, 2.0], [4.0, -2.0], [5.0, 2.0], [2.0, -2.0], [6.0, -2.5], [1.5, 2.5],
                           [3.5, -0.9]])
     _, info = env.reset(seed=0, options={"landmarks": landmarks, "pose": [0.0, 0.0, 0.0], "goal": [6.0, 0.0]})
-    for _ in range(40):  # straight into the post at 1 m
+    for n in range(1, 41):  # straight into the post at 1 m
         _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
         if terminated:
             break
     assert terminated and info["collision"] and not info["is_success"]
-    assert info["reward_terms"]["collision"] == -50.0
+    # the collision is charged the worst step cost (3 w_t + 2 w_e + w_u) for each step left of the 300
+    assert info["reward_terms"]["collision"] == pytest.approx(-(50.0 + 5.01 * (300 - n)), rel=1e-12)
     assert np.linalg.norm(info["true_value"][:2] - landmarks[0]) < env.unwrapped.clearance_radius
     _, info = env.reset(seed=0, options={"landmarks": landmarks + [0.0, 0.0], "pose": [0.0, 0.0, 0.0],
                                          "goal": [0.5, 0.0]})
@@ -177,4 +178,25 @@ def test_rgb_observation_shows_the_posts() -> None:
                                                                                   for i in range(7)])})
     assert obs["rgb"].shape == (84, 84, 3) and obs["rgb"].min() < 150
     assert info["landmarks_visible"][0]
+    env.close()
+
+
+def test_no_step_without_a_collision_costs_more_than_the_collision_charge_counts() -> None:
+    """The collision charge assumes each skipped step would cost at most 3 w_t + 2 w_e + w_u: random driving
+    (which wanders away from the goal) never finds a step that costs more."""
+    env = gym.make(ENV_ID, reward_weights={"task": 2.0, "estimation": 0.5, "effort": 0.1})
+    worst = env.unwrapped._worst_step_cost()
+    assert worst == pytest.approx(3 * 2.0 + 2 * 0.5 + 0.1)
+    rng = np.random.default_rng(3)
+    lowest = 0.0
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(300):
+            _, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            if info["collision"]:
+                break
+            lowest = min(lowest, reward)
+            if terminated or truncated:
+                break
+    assert -worst <= lowest < 0.0
     env.close()

@@ -100,3 +100,24 @@ def test_step_is_the_sample_by_sample_definition(robot: str, pixel_noise: float)
     assert np.max(np.abs(info["estimate"][:3])) > 0.0  # the calibration estimate moved from identity
     env.close()
     ref.close()
+
+
+def test_losing_the_target_costs_the_worst_step_for_every_step_left() -> None:
+    """A failure at step n of the 800 is charged -(w_v + c (800 - n)), c = 2 (w_r + w_g + w_a) + w_u: losing the
+    target early (which a flat -w_v made the best return) costs more than any way of estimating to the end, since
+    no step that keeps the target costs more than c (checked on the steps before the loss)."""
+    env = gym.make("vsenvs/VisualInertialCalib-v0", robot="free")
+    env.reset(seed=4)
+    worst = 2.0 * 3 + 0.01
+    action = np.array([1.0, 0, 0, 0, 0, 0], dtype=np.float32)  # full speed sideways: the discs leave the image
+    rewards = []
+    for n in range(1, 200):
+        _, reward, terminated, truncated, info = env.step(action)
+        rewards.append(reward)
+        if terminated:
+            break
+    assert terminated and not info["visible"] and not info["is_success"]
+    assert info["reward_terms"]["visibility"] == pytest.approx(-(50.0 + worst * (800 - n)), rel=1e-12)
+    assert min(rewards[:-1]) >= -worst
+    assert sum(rewards) < -worst * 800
+    env.close()

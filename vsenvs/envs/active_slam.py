@@ -31,9 +31,9 @@ from vsenvs._checks import (
     check_size,
 )
 from vsenvs.camera import PinholeCamera
-from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, as_camera
+from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, as_camera, failure_charge
 from vsenvs.estimators.ekf_slam import EKFSLAM
-from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
+from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS, env_spec
 from vsenvs.sim import Simulation
 from vsenvs.sim.diffdrive import DiffDriveRobot
 
@@ -44,6 +44,8 @@ ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
 
 #: Standard deviation (m) that info["estimate_covariance"] gives to a landmark not yet seen.
 UNSEEN_STD = 1000.0
+#: cap of the normalised goal distance d / d_0 in the task term (3: three times as far as at the start).
+TASK_CAP = 3.0
 
 #: Marker colours (RGBA), one per marker id (cycled when there are more markers).
 LANDMARK_COLOURS: tuple[tuple[float, float, float, float], ...] = (
@@ -190,12 +192,14 @@ class ActiveSLAMEnv(gym.Env):
 
     ## Rewards
 
-    ``reward = sum(info["reward_terms"].values())`` with ``task = -w_t d / d_0`` (d: true distance to the goal, d_0
-    its value at the reset); ``estimation = -w_e (min(e_pose, 1 m) + e_map) / 1 m`` with
+    ``reward = sum(info["reward_terms"].values())`` with ``task = -w_t min(d / d_0, 3)`` (d: true distance to the
+    goal, d_0 its value at the reset); ``estimation = -w_e (min(e_pose, 1 m) + e_map) / 1 m`` with
     ``e_pose = sqrt(e_x^2 + e_y^2 + (1 m * e_theta)^2)`` the pose error and ``e_map`` the mean over the landmarks
     of ``min(|m-hat_i - m_i|, 1 m)`` (a landmark not yet seen counts 1 m); ``effort = -w_u |a|^2 / 2``;
-    ``collision = -w_c`` when the robot (a disc of radius ``robot_radius``) touches a post. Defaults w_t = 1,
-    w_e = 1, w_u = 0.01, w_c = 50.
+    ``collision`` when the robot (a disc of radius ``robot_radius``) touches a post (a failure, which ends
+    the episode): ``-(w_c + c n)``, n the steps of the registered time limit that are left and
+    c = 3 w_t + 2 w_e + w_u the largest cost of one step, so that a collision never costs less than driving on
+    (with ``-w_c`` alone it pays to crash early). Defaults w_t = 1, w_e = 1, w_u = 0.01, w_c = 50.
 
     ## Starting state
 
@@ -236,6 +240,8 @@ class ActiveSLAMEnv(gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
     reward_term_names: ClassVar[tuple[str, ...]] = ("task", "estimation", "effort", "collision")
+    #: the id under which ``vsenvs.registry`` declares this class (its time limit sets the collision charge).
+    registered_id: ClassVar[str] = "vsenvs/ActiveSLAM-v0"
     default_reward_weights: ClassVar[dict[str, float]] = {"task": 1.0, "estimation": 1.0, "effort": 0.01,
                                                           "collision": 50.0}
     reset_options: ClassVar[tuple[str, ...]] = ("landmarks", "goal", "pose")
@@ -429,15 +435,25 @@ class ActiveSLAMEnv(gym.Env):
         pose_err, map_err = errors[0], errors[2]
         wts = self.reward_weights
         terms = {
-            "task": -wts["task"] * dist / self._d0,
+            "task": -wts["task"] * min(dist / self._d0, TASK_CAP),
             "estimation": -wts["estimation"] * (min(pose_err, 1.0) + map_err),
             "effort": -wts["effort"] * (a0 * a0 + a1 * a1) / 2.0,
-            "collision": -wts["collision"] * (1.0 if collision else 0.0),
+            "collision": failure_charge(wts["collision"], self._worst_step_cost(), self._steps_left())
+            if collision else 0.0,
         }
         reward = float(sum(terms.values()))
         success = dist < self.goal_tolerance and not collision
         info = self._info(meas, terms, success, collision, errors)
         return self._observation(meas), reward, bool(success or collision), False, info
+
+    def _worst_step_cost(self) -> float:
+        """The largest cost of one step without a collision: task capped at TASK_CAP, estimation at 2, effort at w_u."""
+        w = self.reward_weights
+        return TASK_CAP * w["task"] + 2.0 * w["estimation"] + w["effort"]
+
+    def _steps_left(self) -> int:
+        """Steps of the registered time limit after the current one (``vsenvs.registry``)."""
+        return env_spec(self.registered_id).max_episode_steps - int(round(self._t / self.dt))
 
     # ------------------------------------------------------------------ measurement and filter
     def _measure_and_update(self) -> dict[str, Any]:

@@ -55,7 +55,7 @@ from vsenvs.registry import CONTROL_MODES, ROBOTS
 from vsenvs.sim import Simulation, make_robot
 
 __all__ = ["VisualServoEnv", "Measurement", "ROBOTS", "OBS_MODES", "MEASUREMENTS", "CONTROL_MODES", "REWARD_TERMS",
-           "reward_row", "success_row", "end_row", "step_row", "end_rows"]
+           "failure_charge", "reward_row", "success_row", "end_row", "step_row", "end_rows"]
 
 OBS_MODES = ("features", "rgb", "rgb+features")
 MEASUREMENTS = ("projection", "image")
@@ -125,6 +125,19 @@ def _action_twist(action: np.ndarray, vmax: float, wmax: float) -> tuple[bool, n
 
 #: The reward terms of :func:`reward_row`, in its order (``VisualServoEnv.reward_term_names``).
 REWARD_TERMS: tuple[str, ...] = ("estimation", "task", "effort", "visibility")
+
+
+def failure_charge(weight: float, worst_step_cost: float, steps_left: int) -> float:
+    """The reward term of a failure that ends an episode before its time limit: ``-(weight + worst_step_cost *
+    steps_left)``, ``steps_left`` (>= 0) the steps of the registered time limit that the failure skips.
+
+    A failure is charged as if the worst per-step cost of staying were paid until the time limit, so that ending an
+    episode early never returns more than continuing it: whatever a policy would have earned from that step on is
+    at least ``-worst_step_cost`` per step. A flat charge alone does not ensure this where the per-step costs are
+    large over a long episode (a PPO policy learned to lose the target after 4 of the 800 steps of
+    ``VisualInertialCalib-v0`` when a failure cost 50).
+    """
+    return -(float(weight) + float(worst_step_cost) * max(int(steps_left), 0))
 
 
 @njit(cache=True)

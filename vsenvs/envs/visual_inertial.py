@@ -10,10 +10,11 @@ import numpy as np
 from numba import njit
 
 from vsenvs._checks import check_choice
-from vsenvs.envs.base import Measurement, VisualServoEnv
+from vsenvs.envs.base import Measurement, VisualServoEnv, failure_charge
 from vsenvs.envs.measure import measure_markers
 from vsenvs.estimators.attitude import VisualInertialEstimate, VisualInertialObserver
 from vsenvs.estimators.vi_kernels import rotation_error_deg, theta_u_deg
+from vsenvs.registry import env_spec
 from vsenvs.geometry import exp_so3, homogeneous, inverse, rotation_about
 from vsenvs.se3_kernels import mul4, rigid_between, se3_exp, se3_log
 from vsenvs.sim import DEFAULT_BPC, Imu
@@ -66,9 +67,11 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
     ``rotation = -w_r min(e_R, 2)``, ``gyro_bias = -w_g min(e_g, 2)``, ``accel_bias = -w_a min(e_a, 2)`` with the
     normalised errors e_R = (R^B_C error in degrees) / 5, e_g = |b_g-hat - b_g| / (sqrt(3) gyro_bias_std),
-    e_a = |b_a-hat - b_a| / (sqrt(3) accel_bias_std); ``effort = -w_u |a|^2 / 6``; ``visibility = -w_v`` when a disc
-    is lost. Defaults w_r = w_g = w_a = 1, w_u = 0.01, w_v = 50 (losing the target must cost more than
-    estimating, or a policy learns to end episodes early). ``info["estimation_error"] = max(e_R, e_g, e_a)``;
+    e_a = |b_a-hat - b_a| / (sqrt(3) accel_bias_std); ``effort = -w_u |a|^2 / 6``; ``visibility`` when a disc is
+    lost (a failure, which ends the episode): ``-(w_v + c n)``, n the steps of the registered time limit that are
+    left and c = 2 (w_r + w_g + w_a) + w_u the largest cost of one step, so that losing the target never costs
+    less than estimating to the end (with ``-w_v`` alone PPO learned to lose it after 4 steps). Defaults
+    w_r = w_g = w_a = 1, w_u = 0.01, w_v = 50. ``info["estimation_error"] = max(e_R, e_g, e_a)``;
     ``info["rotation_error_deg"]``, ``info["gyro_bias_error"]``, ``info["accel_bias_error"]`` give the raw errors.
     ``info["sigma_min"]`` is the observer's excitation estimate delta (rad^2/s^5).
 
@@ -94,6 +97,8 @@ class VisualInertialCalibEnv(VisualServoEnv):
     * v0: initial version.
     """
 
+    #: the id under which ``vsenvs.registry`` declares this class (its time limit sets the failure charge).
+    registered_id: ClassVar[str] = "vsenvs/VisualInertialCalib-v0"
     reward_term_names: ClassVar[tuple[str, ...]] = ("rotation", "gyro_bias", "accel_bias", "effort", "visibility")
     default_reward_weights: ClassVar[dict[str, float]] = {"rotation": 1.0, "gyro_bias": 1.0, "accel_bias": 1.0,
                                                           "effort": 0.01, "visibility": 50.0}
@@ -241,8 +246,18 @@ class VisualInertialCalibEnv(VisualServoEnv):
             "gyro_bias": -w["gyro_bias"] * min(e_g, 2.0),
             "accel_bias": -w["accel_bias"] * min(e_a, 2.0),
             "effort": -w["effort"] * float(action @ action) / 6.0,
-            "visibility": -w["visibility"] * (0.0 if visible else 1.0),
+            "visibility": 0.0 if visible else failure_charge(w["visibility"], self._worst_step_cost(),
+                                                              self._steps_left()),
         }
+
+    def _worst_step_cost(self) -> float:
+        """The largest cost of one step that does not fail: each error term is capped at 2, the effort at w_u."""
+        w = self.reward_weights
+        return 2.0 * (w["rotation"] + w["gyro_bias"] + w["accel_bias"]) + w["effort"]
+
+    def _steps_left(self) -> int:
+        """Steps of the registered time limit after the current one (``vsenvs.registry``)."""
+        return env_spec(self.registered_id).max_episode_steps - int(round(self._t / self.dt))
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         summary = self._step_summary()
