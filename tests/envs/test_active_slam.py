@@ -111,8 +111,10 @@ def test_collision_and_success_terminate() -> None:
     landmarks = np.array([[1.0, 0.0], [3.0, 2.0], [4.0, -2.0], [5.0, 2.0], [2.0, -2.0], [6.0, -2.5], [1.5, 2.5],
                           [3.5, -0.9]])
     _, info = env.reset(seed=0, options={"landmarks": landmarks, "pose": [0.0, 0.0, 0.0], "goal": [6.0, 0.0]})
-    for n in range(1, 41):  # straight into the post at 1 m
+    n = 0
+    while n < 40:  # straight into the post at 1 m
         _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+        n += 1
         if terminated:
             break
     assert terminated and info["collision"] and not info["is_success"]

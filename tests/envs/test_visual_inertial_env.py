@@ -111,11 +111,12 @@ def test_losing_the_target_costs_the_worst_step_for_every_step_left() -> None:
     worst = 2.0 * 3 + 0.01
     action = np.array([1.0, 0, 0, 0, 0, 0], dtype=np.float32)  # full speed sideways: the discs leave the image
     rewards = []
-    for n in range(1, 200):
+    for _ in range(200):
         _, reward, terminated, truncated, info = env.step(action)
         rewards.append(reward)
         if terminated:
             break
+    n = len(rewards)
     assert terminated and not info["visible"] and not info["is_success"]
     assert info["reward_terms"]["visibility"] == pytest.approx(-(50.0 + worst * (800 - n)), rel=1e-12)
     assert min(rewards[:-1]) >= -worst

@@ -14,8 +14,8 @@ from vsenvs.envs.base import Measurement, VisualServoEnv, failure_charge
 from vsenvs.envs.measure import measure_markers
 from vsenvs.estimators.attitude import VisualInertialEstimate, VisualInertialObserver
 from vsenvs.estimators.vi_kernels import rotation_error_deg, theta_u_deg
-from vsenvs.registry import env_spec
 from vsenvs.geometry import exp_so3, homogeneous, inverse, rotation_about
+from vsenvs.registry import env_spec
 from vsenvs.se3_kernels import mul4, rigid_between, se3_exp, se3_log
 from vsenvs.sim import DEFAULT_BPC, Imu
 
