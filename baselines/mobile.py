@@ -44,7 +44,9 @@ def mobile_ibvs_velocity(L: np.ndarray, J: np.ndarray, e: np.ndarray,
 class MobileIBVSPolicy(BaselinePolicy):
     """``mobile-ibvs``: ``(v, w) = -lambda (L_s cVe eJe)^+ (s - s*)`` for s = (x, log(Z / Z*)) of one point.
 
-    The 2 x 2 matrix ``L_s cVe eJe`` is invertible whenever the camera is ahead of the axle; the law is ViSP's
+    The 2 x 2 matrix ``L_s cVe eJe`` has the determinant ``cos(tau) X / Z^2`` (tau the camera's tilt, X the
+    point's distance ahead of the axle): it is invertible whenever the point is ahead of the axle, hence for every
+    point in front of a camera mounted on or ahead of the axle (docs/maths.md#mobile-servo); the law is ViSP's
     ``servoPioneerPoint2DDepth``. The action is ``env.unwrapped.base_velocity_to_action(v, w)``: scaled uniformly
     (direction kept) into the action box.
 

@@ -10,7 +10,9 @@ import pytest
 
 import vsenvs  # noqa: F401  (registers the ids)
 from vsenvs.envs.mobile_servo import point_depth_interaction
-from vsenvs.sim.diffdrive import unicycle_step
+from vsenvs.estimators.point_kernels import points_sigma_min
+from vsenvs.geometry import inverse, twist_transform
+from vsenvs.sim.diffdrive import CAMERA_TILT, DIFFDRIVE_EJE, DIFFDRIVE_EMC, unicycle_step
 
 ENV_ID = "vsenvs/MobileServo-v0"
 #: A start 2 m from the post, the post 15 deg to the left of the optical axis.
@@ -44,6 +46,43 @@ def test_feature_jacobian_matches_finite_differences_of_the_simulated_features(e
             plus = _features(inner, np.array(unicycle_step(*pose, *(vw), h)))[0]
             minus = _features(inner, np.array(unicycle_step(*pose, *(-vw), h)))[0]
             np.testing.assert_allclose((plus - minus) / (2 * h), LJ[:, k], rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("forward", [0.20, 0.0, -0.3])
+def test_feature_matrix_determinant_is_the_points_distance_ahead_of_the_axle(forward: float) -> None:
+    """det(L_s cVe eJe) = cos(tau) X / Z^2 with X the point's forward coordinate in the base frame
+    (docs/maths.md#mobile-servo): invertible for a camera on the axle too, singular only for a point abeam of the
+    axle."""
+    eMc = DIFFDRIVE_EMC.copy()
+    eMc[0, 3] = forward
+    J = twist_transform(inverse(eMc)) @ DIFFDRIVE_EJE
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        x, y, Z = rng.uniform(-0.77, 0.77), rng.uniform(-0.77, 0.77), rng.uniform(0.3, 5.0)
+        X = (eMc @ np.array([x * Z, y * Z, Z, 1.0]))[0]
+        det = np.linalg.det(point_depth_interaction(x, y, Z) @ J)
+        assert det == pytest.approx(math.cos(CAMERA_TILT) * X / Z**2, rel=1e-12, abs=1e-14)
+        if forward >= 0.0:
+            assert det > 0.1
+    if forward < 0.0:  # the point abeam of the axle: X = 0
+        y = 0.1
+        Z = -forward / (math.cos(CAMERA_TILT) - y * math.sin(CAMERA_TILT))
+        assert abs(np.linalg.det(point_depth_interaction(0.3, y, Z) @ J)) < 1e-12
+
+
+def test_forward_motion_excites_the_depth_by_the_markers_height_above_the_camera(env) -> None:
+    """sigma_min of straight driving is v^2 (x^2 cos^2 tau + (h / Z)^2), h the marker's height above the camera."""
+    inner = env.unwrapped
+    v = 0.3
+    twist = inner.action_to_twist(np.array([v / inner.max_linear_velocity, 0.0]))
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        x, y = info["image_points"][:2]
+        Z = info["depths"][0]
+        h = inner.marker_height - inner.robot.camera_pose()[2, 3]
+        assert h == pytest.approx(0.15)
+        expected = v * v * (x * x * math.cos(CAMERA_TILT) ** 2 + (h / Z) ** 2)
+        assert points_sigma_min(np.array([[x, y]]), twist[:3]) == pytest.approx(expected, rel=1e-9)
 
 
 def test_desired_point_is_straight_ahead_at_the_desired_depth(env) -> None:
@@ -101,7 +140,8 @@ def test_info_reports_the_base_and_the_features(env) -> None:
 
 
 def test_depth_observer_converges_under_forward_motion(env) -> None:
-    """Driving straight towards the post (the marker above the optical axis) makes its depth observable."""
+    """Driving straight towards the post (the marker 0.15 m above the camera, off the direction of travel) makes its
+    depth observable."""
     _, info = env.reset(seed=0, options={**START, "initial_depth": 4.0})
     assert info["estimation_error"] > 0.4
     for _ in range(60):  # 2.4 s at 0.3 m/s

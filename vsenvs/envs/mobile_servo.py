@@ -22,8 +22,12 @@ __all__ = ["MobileServoEnv", "point_depth_features", "point_depth_interaction", 
 MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)
 POST_RGBA = (0.55, 0.55, 0.6, 1.0)
 _ZHAT_RANGE = (0.05, 10.0)
-#: alpha of the depth observer: the forward motion excites the depth through y v_z only (|y| ~ 0.2-0.3 here) and
-#: the approach lasts a few seconds, so the gain is 10 times PointDepth's (measured with mobile-ibvs on seeds 0-39:
+#: alpha of the depth observer: driving straight at the marker excites its depth through y v_z - v_y, the camera's
+#: linear velocity being v (0, -sin 10 deg, cos 10 deg), so sigma_min = v^2 (y cos 10 deg + sin 10 deg)^2 =
+#: v^2 (0.15 m / Z)^2 (the marker's height above the camera over its depth), not v^2 y^2 (|y| = 0.23-0.47 at the
+#: starts of seeds 0-39, y* = -0.33 at the goal): 0.0225 v^2 at the goal, 4.8 times less than y*^2 v^2, and
+#: 0.003 v^2 at Z = 2.8 m, the farthest of those starts. That weak excitation, over an approach of a few seconds,
+#: is why the gain is 10 times PointDepth's (measured with mobile-ibvs on seeds 0-39:
 #: 55 % of the episodes succeed with alpha = 2000, 88 % with 2e4, 95 % with 5e4; the failures are starts near Z*
 #: whose short path leaves the depth estimate, hence the reached depth, off by 2-18 %).
 DEFAULT_MOBILE_ALPHA = 2.0e4
@@ -55,12 +59,15 @@ class MobileServoEnv(VisualServoEnv):
     0.6 m above the floor) on top of a post, as in ViSP's Pioneer examples (``servoPioneerPoint2DDepth``): the
     features are ``s = (x, log(Z / Z*))`` of the marker (x its normalized image abscissa, Z its depth), the goal
     ``s* = (0, 0)``: the marker straight ahead at ``Z* = desired_depth`` (1 m). Only (v, w) are controlled:
-    ``ds/dt = L_s cVe eJe (v, w)`` with the 2 x 2 matrix ``L_s cVe eJe`` (the camera ahead of the axle makes
-    it invertible). The depth Z is unknown: the env's point observer (the active structure-from-motion observer
-    of chi = 1/Z from the marker's image motion and the camera twist, as in PointDepth) estimates it on line,
-    and ``s`` uses the estimate; Z becomes observable when the camera translates across the line of sight
-    (forward motion does, since the marker is above the optical axis: ``sigma_min = (x v_z - v_x)^2 +
-    (y v_z - v_y)^2``).
+    ``ds/dt = L_s cVe eJe (v, w)`` with the 2 x 2 matrix ``L_s cVe eJe``, of determinant ``cos(tau) X / Z^2``
+    (tau the tilt, X = a + Z (cos tau - y sin tau) the marker's distance ahead of the axle, a = 0.20 m the
+    camera's): invertible whenever the marker is ahead of the axle, hence for every marker in the image with the
+    camera on or ahead of the axle (a >= 0; docs/maths.md#mobile-servo). The depth Z is unknown: the env's point
+    observer (the active structure-from-motion observer of chi = 1/Z from the marker's image motion and the camera
+    twist, as in PointDepth) estimates it on line, and ``s`` uses the estimate; Z becomes observable when the
+    camera translates across the line of sight, ``sigma_min = (x v_z - v_x)^2 + (y v_z - v_y)^2``. Driving
+    forward does so through the marker's abscissa and its height above the camera (0.15 m), not through its
+    ordinate in the image: ``sigma_min = v^2 (x^2 cos^2 tau + (0.15 m / Z)^2)`` for w = 0.
 
     ## Action space
 
