@@ -50,7 +50,8 @@ Each frame interval ``dt`` is split into ``n`` equal sub-steps ``Delta = dt / n`
 where ``(c_u, c_v)`` is the flow in pixels per second with the current estimate: the first is the positivity (CFL)
 bound of upwind transport plus explicit diffusion (courant = 0.8: at most 0.8 pixel per sub-step); the other two
 keep the Euler map of the linearised (e_Y, e_z) system inside the unit circle (``h Delta < 2`` and
-``alpha s^2 Delta < h``), with a factor 2 margin. The estimate is kept within ``zeta_bounds``.
+``alpha s^2 Delta < h``), with margins of 4 (``h Delta <= 0.5``) and 2 (``alpha s^2 Delta <= h / 2``). The
+estimate is kept within ``zeta_bounds``.
 
 References: S. Zarrouati, E. Aldea, P. Rouchon, "SO(3)-invariant asymptotic observers for dense depth field
 estimation based on visual data and known camera motion", American Control Conference 2012,
