@@ -165,7 +165,8 @@ class ActiveSLAMEnv(gym.Env):
     ``max_range``): its projection plus Gaussian pixel noise, turned into a bearing through the known camera mount.
     The wheel encoders feed the odometry, whose increments slip by a relative std ``odometry_noise`` per wheel, so
     dead reckoning drifts. The environment's EKF-SLAM (``vsenvs.estimators.ekf_slam``: pose + inverse-depth
-    landmarks, undelayed initialisation, Mahalanobis-gated Joseph updates) runs on the odometry and the bearings.
+    landmarks, undelayed initialisation, Mahalanobis-gated scalar bearing updates with the exact expansion of the
+    Joseph form) runs on the odometry and the bearings.
     The agent must bring the robot to the goal while keeping the pose and the map accurate: moving straight at a
     landmark gives no parallax, weaving and looking around does.
 

@@ -40,8 +40,14 @@ filter the bearing variance propagated from the pixel noise.
 
 Update: innovation ``nu = wrap(z - h(X))``, ``S = H P H^T + r``; the association is known from the marker id but is
 validated by the Mahalanobis gate ``nu^2 / S <= g^2`` (a wrong association is rejected and leaves the filter
-untouched); ``K = P H^T / S`` and the Joseph form ``P <- (I - K H) P (I - K H)^T + K r K^T``, evaluated in
-``O(n^2)`` for the scalar measurement (``H`` has 7 non-zero entries) in a compiled kernel.
+untouched); ``K = P H^T / S``, ``X <- X + K nu`` and ``P <- P - K p^T - p K^T + S K K^T`` with ``p = P H^T``,
+in ``O(n^2)`` (``H`` has 7 non-zero entries) in a compiled kernel, each entry written once for both triangles so
+that ``P`` stays exactly symmetric. That expression is the exact expansion, for a scalar measurement, of the
+Joseph form ``(I - K H) P (I - K H)^T + K r K^T`` (an identity for any gain K); with the optimal gain used here it
+also equals ``P - p p^T / S``, the standard form ``(I - K H) P``. Evaluated expanded, it keeps the Joseph form's
+insensitivity to an error in K (the error in P is second order in it) but, being a difference, not the structural
+protection of positive semi-definiteness under rounding that the factored form (a sum of two positive
+semi-definite terms) has (docs/maths.md#ekf-slam).
 
 Initialisation (undelayed, from one bearing, Civera et al. 2008): ``(x0, y0) = c``, ``phi = theta + beta``,
 ``rho = rho_0`` with std ``sigma_rho``; by default ``rho_0 = sigma_rho = 1 / (3 min_range)``, so that the prior's
@@ -241,7 +247,8 @@ def _predict(x: np.ndarray, p: np.ndarray, n: int, ds_r: float, ds_l: float, b: 
 @njit(cache=True)
 def _update(x: np.ndarray, p: np.ndarray, n: int, i0: int, z: float, r: float, dx: float, dy: float,
             gate2: float, out: np.ndarray) -> bool:
-    """Gated scalar bearing update in place (Joseph form). ``out`` = (innovation, S, NIS). False when rejected."""
+    """Gated scalar bearing update in place (the Joseph form's scalar expansion, see the module docstring).
+    ``out`` = (innovation, S, NIS). False when rejected."""
     hp = np.empty(3)
     hl = np.empty(4)
     zhat = _bearing(x, i0, dx, dy, hp, hl)
@@ -267,7 +274,8 @@ def _update(x: np.ndarray, p: np.ndarray, n: int, i0: int, z: float, r: float, d
     for k in range(n):
         x[k] += kk[k] * nu
     x[2] = _wrap(x[2])
-    # Joseph form for a scalar measurement, expanded exactly (valid for any gain K):
+    # Joseph form for a scalar measurement, expanded exactly (valid for any gain K; with K = ph / s it equals
+    # P - ph ph^T / s):
     # (I - K H) P (I - K H)^T + K r K^T = P - K ph^T - ph K^T + K K^T (H P H^T + r)
     for a in range(n):
         ka, pa = kk[a], ph[a]
