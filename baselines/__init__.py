@@ -22,7 +22,7 @@ Baselines (name: law; environments; when it is an oracle):
   CylinderRadius, PlaneStructure; never an oracle.
 * ``constant-velocity``: the active law's initial velocity held constant, same rotation; the same environments
   and DenseDepth.
-* ``active-dense``: translation along the top eigenvector of the dense observer's summed observability form, with
+* ``active-dense``: translation along the top eigenvector of the dense observer's mean observability form, with
   a centring rotation; DenseDepth; never an oracle.
 * ``vi-excitation``: sums of sinusoids keeping ``|w_dot x w_ddot|`` large; VisualInertialCalib.
 * ``mobile-ibvs``: ``(v, w) = -lambda (L_s cVe eJe)^+ (s - s*)`` for s = (x, log(Z / Z*)) through the base's

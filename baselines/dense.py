@@ -1,6 +1,6 @@
-"""Baselines of the dense-depth environment: ``active-dense``, the translation that maximises the summed squared
-observability of the dense photometric observer (``constant-velocity`` and ``random`` of :mod:`baselines.active`
-also apply to it)."""
+"""Baselines of the dense-depth environment: ``active-dense``, the translation that maximises the mean squared
+observability over the pixels of the dense photometric observer (``constant-velocity`` and ``random`` of
+:mod:`baselines.active` also apply to it)."""
 
 from __future__ import annotations
 
@@ -33,10 +33,11 @@ def top_direction(M: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
 
 
 class ActiveDensePolicy(BaselinePolicy):
-    """``active-dense``: translate along the direction that maximises the summed squared observability of the
-    dense observer, ``sum_pi (grad Y . psi(v))^2 = v^T M v`` with ``M = sum a a^T``, ``a = (-Y_x, -Y_y,
-    x Y_x + y Y_y)`` (normalized-coordinate gradients of the measured image): the top eigenvector of M at the speed
-    budget, its sign kept continuous in time (:func:`top_direction`); the rotation keeps the scene centred
+    """``active-dense``: translate along the direction that maximises the mean squared observability of the
+    dense observer over the pixels, ``mean_pi (grad Y . psi(v))^2 = v^T M v`` with ``M = mean_pi a a^T``, ``a =
+    (-Y_x, -Y_y, x Y_x + y Y_y)`` (normalized-coordinate gradients of the measured image, every pixel of the working
+    image; the sum over the pixels would give the same direction): the top eigenvector of M at the speed budget,
+    its sign kept continuous in time (:func:`top_direction`); the rotation keeps the scene centred
     (:func:`baselines.laws.centring_rotation` on the plane centre ``info["centroid"]`` at the observer's scene depth
     ``info["centroid_depth"]``). M is recomputed from every new image (``env.unwrapped.observability_matrix()``);
     reads no ground truth.
