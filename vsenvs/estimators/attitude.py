@@ -37,7 +37,7 @@ from vsenvs.estimators.vi_kernels import (
     k3_schedule,
     vi_update_samples,
 )
-from vsenvs.geometry import check_pose, check_rotation
+from vsenvs.geometry import check_pose, check_rotation, vex
 from vsenvs.se3_kernels import polar_step_into, so3_exp_into
 
 __all__ = [
@@ -55,11 +55,6 @@ SEED003_GAINS = {"k1": 3.33, "k2": 1.0, "k3": 1.0, "k4": 7.85, "k5": 15.14, "k6"
 
 _GRAVITY = (0.0, 0.0, -9.81)
 _NO_FRAME = np.eye(4)
-
-
-def _vex_pa(M: np.ndarray) -> np.ndarray:
-    """vex(P_a(M)) with P_a(M) = (M - M^T)/2."""
-    return 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
 
 
 def _exp(w: np.ndarray) -> np.ndarray:
@@ -142,7 +137,7 @@ class PassiveComplementaryFilter:
             self._R_meas = R_y.copy()
         b = self._b
         if self._R_meas is not None:
-            w_mes = _vex_pa(R.T @ self._R_meas)
+            w_mes = vex(R.T @ self._R_meas)  # vex(P_a(.)): vex reads only the skew-symmetric part
             R = R @ _exp(self.k_p * dt * w_mes)
             b = b - (self.k_i * dt) * w_mes
         self._R, self._b = R, b
