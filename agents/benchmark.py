@@ -103,6 +103,8 @@ __all__ = [
 BENCHMARK_SCHEMA = "vsenvs-benchmark/1"
 TRIAL_MARKER = "trial.json"
 BASELINE_MARKER = "baselines.json"
+#: The settings a trial's marker records; --resume refuses a marker written with other values.
+TRIAL_SETTINGS = ("episodes", "eval_seed", "env_kwargs", "hyperparams", "curve_points", "curve_episodes")
 #: Bootstrap resamples of the confidence intervals.
 BOOTSTRAP_REPS = 2000
 
@@ -123,6 +125,12 @@ class BenchmarkArgs:
     """Evaluation episodes per policy, on the shared seeds eval_seed + i (none: 20)."""
     eval_seed: int | None = None
     """Seed of the first evaluation episode (none: 1000)."""
+    curve_points: int | None = None
+    """Points of each trial's evaluation curve: the policy at curve_points evenly spaced steps of training (the
+    checkpoints, the last point the final model) plus the untrained policy at step 0; 0: no curve (none: 5)."""
+    curve_episodes: int | None = None
+    """Evaluation episodes per curve point, the first ones of the shared seeds (eval_seed + i, i < curve_episodes;
+    at most --episodes) (none: 5, or --episodes if fewer)."""
     workers: int = 1
     """Trials run at once: 1 runs them one after the other in this process (no Ray); N > 1 starts a local Ray with
     N CPUs (or uses the cluster of --address)."""
@@ -174,6 +182,8 @@ class BenchmarkPlan:
     resume: bool
     command: str
     settings: dict[str, Any] = field(default_factory=dict)
+    curve_points: int = 5
+    curve_episodes: int = 5
 
     @property
     def env_ids(self) -> list[str]:
@@ -306,6 +316,17 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
     timesteps = get("timesteps", None)
     if timesteps is not None:
         _positive("--timesteps", timesteps)
+    curve_points = get("curve_points", 5)
+    if isinstance(curve_points, bool) or not isinstance(curve_points, int) or curve_points < 0:
+        raise ValueError(f"--curve-points must be a non-negative integer (0: no evaluation curve), got "
+                         f"{curve_points!r}")
+    curve_episodes = get("curve_episodes", None)
+    if curve_episodes is None:
+        curve_episodes = min(5, episodes)
+    _positive("--curve-episodes", curve_episodes)
+    if curve_episodes > episodes:
+        raise ValueError(f"--curve-episodes must be at most --episodes ({episodes}): the curve's episodes are the "
+                         f"first ones of the final evaluation's seeds, got {curve_episodes!r}")
     env_kwargs = dict(get("env_kwargs", {}) or {})
     hyperparams = dict(get("hyperparams", {}) or {})
     if args.envs is not None or args.algos is not None or "grid" not in cfg:
@@ -356,11 +377,12 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
         if not args.resume:
             raise ValueError(f"--out {str(out)!r} holds a benchmark; continue it with --resume or choose another "
                              "--out")
-    settings = {"episodes": episodes, "eval_seed": eval_seed, "env_kwargs": env_kwargs, "hyperparams": hyperparams}
+    settings = {"episodes": episodes, "eval_seed": eval_seed, "env_kwargs": env_kwargs, "hyperparams": hyperparams,
+                "curve_points": curve_points, "curve_episodes": curve_episodes}
     return BenchmarkPlan(out=out, trials=trials, baselines=baselines_of, episodes=episodes, eval_seed=eval_seed,
                          env_kwargs=env_kwargs, hyperparams=hyperparams, workers=workers, address=address,
                          resume=bool(args.resume), command=command if command is not None else shlex.join(sys.argv),
-                         settings=settings)
+                         settings=settings, curve_points=curve_points, curve_episodes=curve_episodes)
 
 
 # ---------------------------------------------------------------------------------------------------- tasks
@@ -409,6 +431,64 @@ def _learning_curve(path: Path, timesteps: int, bins: int = 20) -> dict[str, lis
     return {"steps": steps, "returns": returns}
 
 
+def _initial_checkpoint(folder: Path) -> Any:
+    """A callback that saves the untrained policy (and its VecNormalize statistics, those of the first reset) as
+    ``checkpoints/model_0_steps.zip`` when training starts, named like CheckpointCallback's checkpoints."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class InitialCheckpoint(BaseCallback):
+        def _on_training_start(self) -> None:
+            if self.model.num_timesteps != 0:
+                return
+            folder.mkdir(parents=True, exist_ok=True)
+            self.model.save(str(folder / "model_0_steps.zip"))
+            norm = self.model.get_vec_normalize_env()
+            if norm is not None:
+                norm.save(str(folder / "model_vecnormalize_0_steps.pkl"))
+
+        def _on_step(self) -> bool:
+            return True
+
+    return InitialCheckpoint()
+
+
+def curve_checkpoints(run_dir: Path, points: int, trained_timesteps: int) -> list[tuple[int, Path]]:
+    """The models of a trial's evaluation curve: ``(step, model file)`` for the untrained policy (step 0, when
+    saved), the first ``points - 1`` checkpoints before the end of training and the final ``model.zip``.
+
+    The final model, not the checkpoint at the budget, is the last point: a checkpoint is saved inside a rollout, so
+    the one at the budget misses PPO's last gradient update. Each model file has its own VecNormalize statistics
+    next to it (:func:`agents.policies.vecnormalize_path`).
+    """
+    found = []
+    for p in (run_dir / "checkpoints").glob("model_*_steps.zip"):
+        n = p.name[len("model_"):-len("_steps.zip")]
+        if n.isdigit():
+            found.append((int(n), p))
+    found.sort()
+    start = [c for c in found if c[0] == 0]
+    middle = [c for c in found if 0 < c[0] < trained_timesteps][:max(points - 1, 0)]
+    return [*start, *middle, (int(trained_timesteps), run_dir / "model.zip")]
+
+
+def _eval_curve(task: Mapping[str, Any], result: Any) -> dict[str, Any]:
+    """Mean deterministic evaluation return over the first ``curve_episodes`` shared seeds at each curve point
+    (:func:`curve_checkpoints`), each model evaluated by :func:`agents.evaluate.evaluate` in its own environment."""
+    from agents.evaluate import evaluate
+
+    config = result.config
+    label = f"{config.algo}+{config.residual.split(':')[0]}" if config.residual else config.algo
+    steps, returns = [], []
+    for step, path in curve_checkpoints(Path(result.run_dir), int(task["curve_points"]),
+                                        int(result.model.num_timesteps)):
+        res = evaluate(config.env, [f"{label}:{path}"], episodes=int(task["curve_episodes"]),
+                       seed=int(task["eval_seed"]), env_kwargs=config.env_kwargs, progress=False,
+                       command=task.get("command", "vsenvs benchmark"))
+        steps.append(int(step))
+        returns.append(float(np.mean([float(r["metrics"]["return"]) for r in res["episodes"]])))
+    return {"steps": steps, "returns": returns}
+
+
 def _node() -> dict[str, str]:
     node = {"host": socket.gethostname(), "pid": str(os.getpid()), "node_id": "local"}
     if "ray" in sys.modules:
@@ -437,13 +517,19 @@ def run_trial(task: Mapping[str, Any]) -> dict[str, Any]:
     if folder.exists():
         shutil.rmtree(folder)
     started = time.time()
-    args = TrainArgs(env=task["env_id"], algo=task["algo"], timesteps=int(task["timesteps"]), seed=int(task["seed"]),
+    points = int(task.get("curve_points", 0))
+    budget = int(task["timesteps"])
+    args = TrainArgs(env=task["env_id"], algo=task["algo"], timesteps=budget, seed=int(task["seed"]),
                      env_kwargs=dict(task["env_kwargs"]), hyperparams=dict(task["hyperparams"]), out=str(folder),
                      eval_episodes=int(task["episodes"]), eval_seed=int(task["eval_seed"]), baselines=[],
                      progress_bar=False, torch_threads=1,
-                     checkpoint_freq=max(int(task["timesteps"]) // 4, 1))
-    result = train(args, command=task.get("command", "vsenvs benchmark"))
+                     checkpoint_freq=max(budget // points, 1) if points else max(budget // 4, 1))
+    result = train(args, callbacks=[_initial_checkpoint(folder / "checkpoints")] if points else [],
+                   command=task.get("command", "vsenvs benchmark"))
     results = load_results(result.report_dir)
+    curve_started = time.time()
+    curve = _eval_curve(task, result) if points else {"steps": [], "returns": []}
+    curve_time = round(time.time() - curve_started, 3)
     metrics = [r["metrics"] for r in results["episodes"]]
     returns = [float(m["return"]) for m in metrics]
     means = {k: float(np.nanmean([m[k] for m in metrics])) if any(math.isfinite(m[k]) for m in metrics) else None
@@ -451,16 +537,18 @@ def run_trial(task: Mapping[str, Any]) -> dict[str, Any]:
     marker = {
         "schema": BENCHMARK_SCHEMA,
         "trial": {k: task[k] for k in ("env_id", "algo", "seed", "timesteps")},
-        "settings": {k: task[k] for k in ("episodes", "eval_seed", "env_kwargs", "hyperparams")},
+        "settings": {k: task[k] for k in TRIAL_SETTINGS},
         "trained_timesteps": int(result.model.num_timesteps),
         "mean_return": float(np.mean(returns)),
         "returns": returns,
         "success_rate": float(np.mean([m["success"] for m in metrics])),
         "metric_means": means,
+        "eval_curve": curve,
         "learning_curve": _learning_curve(folder / EPISODE_LOG, int(task["timesteps"])),
         "report": str(Path(task["folder"]) / "report"),
         "node": _node(),
         "wall_time_s": round(time.time() - started, 3),
+        "eval_curve_wall_time_s": curve_time,
     }
     _atomic_json(folder / TRIAL_MARKER, marker)
     return marker
@@ -502,6 +590,7 @@ def _tasks(plan: BenchmarkPlan) -> list[dict[str, Any]]:
         tasks.append({"kind": "trial", "out": str(plan.out), "folder": t.folder, "env_id": t.env_id,
                       "algo": t.algo, "seed": t.seed, "timesteps": t.timesteps, "episodes": plan.episodes,
                       "eval_seed": plan.eval_seed, "env_kwargs": plan.env_kwargs, "hyperparams": plan.hyperparams,
+                      "curve_points": plan.curve_points, "curve_episodes": plan.curve_episodes,
                       "command": plan.command})
     # The baseline evaluations after the trials: short tasks fill the gaps left by the long ones.
     for env_id, specs in plan.baselines.items():
@@ -523,7 +612,7 @@ def _finished(task: Mapping[str, Any]) -> dict[str, Any] | None:
         if marker is None:
             return None
         want = {"trial": {k: task[k] for k in ("env_id", "algo", "seed", "timesteps")},
-                "settings": {k: task[k] for k in ("episodes", "eval_seed", "env_kwargs", "hyperparams")}}
+                "settings": {k: task[k] for k in TRIAL_SETTINGS}}
         got = {"trial": marker.get("trial"), "settings": marker.get("settings")}
     else:
         marker = _read_marker(folder / BASELINE_MARKER)
@@ -725,8 +814,10 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
                        "trained_timesteps": m["trained_timesteps"], "mean_return": m["mean_return"],
                        "normalized_score": normalized_score(m["mean_return"], r_rand, r_best),
                        "success_rate": m["success_rate"], "returns": m["returns"],
-                       "metric_means": m["metric_means"], "learning_curve": m["learning_curve"],
-                       "folder": t.folder, "node": m["node"], "wall_time_s": m["wall_time_s"]})
+                       "metric_means": m["metric_means"], "eval_curve": m["eval_curve"],
+                       "learning_curve": m["learning_curve"],
+                       "folder": t.folder, "node": m["node"], "wall_time_s": m["wall_time_s"],
+                       "eval_curve_wall_time_s": m.get("eval_curve_wall_time_s")})
     aggregates = []
     matrices: dict[str, dict[str, np.ndarray]] = {}
     for env_id in plan.env_ids:
@@ -769,6 +860,7 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
     meta = {"schema": BENCHMARK_SCHEMA, "command": plan.command, "out": str(plan.out),
             "envs": plan.env_ids, "algos": plan.algos, "seeds": sorted({t.seed for t in plan.trials}),
             "episodes": plan.episodes, "eval_seeds": [plan.eval_seed + i for i in range(plan.episodes)],
+            "curve_points": plan.curve_points, "curve_episodes": plan.curve_episodes,
             "env_kwargs": plan.env_kwargs, "hyperparams": plan.hyperparams, "workers": plan.workers,
             "address": plan.address, "bootstrap_reps": BOOTSTRAP_REPS,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
@@ -842,6 +934,9 @@ def _env_results(results: Mapping[str, Any], out: Path, env_id: str) -> dict[str
 
 
 def _curve_figure(results: Mapping[str, Any]) -> bytes:
+    """Per environment, each algorithm's evaluation curve: the mean over the seeds of the mean deterministic
+    evaluation return at each curve point, the band spanning the seeds' min to max (``eval_curve`` of the trials);
+    the best baseline's and random's evaluation returns as horizontal lines."""
     from agents.report import _colors, _new_figure, _png
 
     envs = results["metadata"]["envs"]
@@ -851,8 +946,8 @@ def _curve_figure(results: Mapping[str, Any]) -> bytes:
     for i, env_id in enumerate(envs):
         ax = fig.add_subplot(rows, cols, i + 1)
         for color, algo in zip(_colors(len(results["metadata"]["algos"])), results["metadata"]["algos"]):
-            curves = [t["learning_curve"] for t in results["trials"]
-                      if t["env_id"] == env_id and t["algo"] == algo and t["learning_curve"]["steps"]]
+            curves = [t["eval_curve"] for t in results["trials"]
+                      if t["env_id"] == env_id and t["algo"] == algo and t.get("eval_curve", {}).get("steps")]
             if not curves:
                 continue
             grid = sorted({s for c in curves for s in c["steps"]})
@@ -862,18 +957,18 @@ def _curve_figure(results: Mapping[str, Any]) -> bytes:
             with np.errstate(all="ignore"):
                 mean = np.nanmean(values, axis=0)
                 lo, hi = np.nanmin(values, axis=0), np.nanmax(values, axis=0)
-            ax.plot(grid, mean, color=color, label=f"{algo} (mean of {len(curves)})")
+            ax.plot(grid, mean, color=color, marker="o", markersize=3, label=f"{algo} (mean of {len(curves)} seeds)")
             ax.fill_between(grid, lo, hi, color=color, alpha=0.2, linewidth=0)
         b = results["baselines"][env_id]
         if b["best"]:
             ax.axhline(b["policies"][b["best"]]["mean_return"], color="k", linestyle="--", linewidth=1,
-                       label=f"{b['best']} (eval.)")
+                       label=f"{b['best']} (best baseline)")
         if b["random"]:
             ax.axhline(b["policies"][b["random"]]["mean_return"], color="0.5", linestyle=":", linewidth=1,
-                       label="random (eval.)")
+                       label="random")
         ax.set_title(env_slug(env_id), fontsize=9)
         ax.set_xlabel("training steps", fontsize=8)
-        ax.set_ylabel("episode return", fontsize=8)
+        ax.set_ylabel("mean evaluation return", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6)
@@ -904,8 +999,12 @@ _NOTES = (
     "seeds; 0 = random, 1 = the best analytic baseline (the highest mean return among the baselines that are neither "
     "random nor oracles), > 1 = better than it. IQM: interquartile mean over the seeds with a 95 % stratified-"
     "bootstrap confidence interval (rliable); P(> best): probability of improvement over the best baseline. "
-    "Success: the fraction of evaluation episodes that succeeded, over every seed. Learning curves: mean training-"
-    "episode return per step bin over the seeds (band: min-max), the baselines' evaluation returns as lines."
+    "Success: the fraction of evaluation episodes that succeeded, over every seed. Learning curves: evaluation "
+    "return vs training steps; at each point (the untrained policy at step 0, the checkpoints, the final model) the "
+    "policy with its own VecNormalize statistics acts deterministically on the first curve-episodes shared seeds; "
+    "the line is the mean over the seeds of their mean return, the band spans the seeds' min to max; the best "
+    "baseline's (dashed) and random's (dotted) mean evaluation returns as horizontal lines. The training-episode "
+    "returns (stochastic policy, training seeds) are in results.json as learning_curve, not plotted."
 )
 
 
@@ -942,6 +1041,15 @@ def _baseline_rows(results: Mapping[str, Any]) -> tuple[list[str], list[list[str
     return header, rows
 
 
+def _curve_text(meta: Mapping[str, Any]) -> str:
+    points = int(meta.get("curve_points", 0))
+    if not points:
+        return "none (--curve-points 0)"
+    return (f"{points} points of training (the last the final model) and step 0, {meta['curve_episodes']} "
+            f"deterministic episodes each (reset seeds {meta['eval_seeds'][0]} .. "
+            f"{meta['eval_seeds'][0] + meta['curve_episodes'] - 1})")
+
+
 def render_benchmark_markdown(results: Mapping[str, Any], out: Path, figures: Sequence[str]) -> str:
     """The Markdown report of a benchmark."""
     from agents.report import _md_table
@@ -951,7 +1059,8 @@ def render_benchmark_markdown(results: Mapping[str, Any], out: Path, figures: Se
              f"- **environments**: {', '.join(meta['envs'])}", f"- **algorithms**: {', '.join(meta['algos'])}",
              f"- **seeds**: {', '.join(map(str, meta['seeds']))}",
              f"- **evaluation**: {meta['episodes']} episodes, reset seeds {meta['eval_seeds'][0]} .. "
-             f"{meta['eval_seeds'][-1]}", f"- **env kwargs**: `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
+             f"{meta['eval_seeds'][-1]}", f"- **evaluation curves**: {_curve_text(meta)}",
+             f"- **env kwargs**: `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
              f"- **created**: {meta['created']}", "", "## Suite", "", _md_table(*_suite_table(results)), "", _NOTES, ""]
     if results["suite"]:
         parts += ["### Over the suite", "", _md_table(
@@ -984,7 +1093,8 @@ def render_benchmark_html(results: Mapping[str, Any], out: Path, figures: Mappin
              f"<style>{_CSS}</style></head><body><h1>Suite benchmark</h1><ul>",
              f"<li><b>command</b>: <code>{html.escape(meta['command'])}</code></li>",
              f"<li><b>seeds</b>: {html.escape(', '.join(map(str, meta['seeds'])))}; <b>evaluation</b>: "
-             f"{meta['episodes']} episodes from seed {meta['eval_seeds'][0]}</li>",
+             f"{meta['episodes']} episodes from seed {meta['eval_seeds'][0]}; <b>evaluation curves</b>: "
+             f"{html.escape(_curve_text(meta))}</li>",
              f"<li><b>created</b>: {html.escape(meta['created'])}</li></ul>",
              "<h2>Suite</h2>", _html_table(*_suite_table(results)), f"<p>{html.escape(_NOTES)}</p>",
              "<h2>Baselines</h2>", _html_table(*_baseline_rows(results))]

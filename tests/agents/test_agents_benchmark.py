@@ -37,7 +37,7 @@ TINY = {"envs": "vsenvs/PointDepth-v0", "algos": "ppo", "seeds": "0,1", "timeste
         "hyperparams": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2}, "progress": False}
 #: What a trial's result is made of (the node, the folder and the wall time aside).
 RESULT_KEYS = ("env_id", "algo", "seed", "timesteps", "trained_timesteps", "mean_return", "normalized_score",
-               "returns", "success_rate", "metric_means", "learning_curve")
+               "returns", "success_rate", "metric_means", "eval_curve", "learning_curve")
 
 
 def _results(out: Path) -> dict:
@@ -83,6 +83,12 @@ def _closed_port() -> int:
     ({"hyperparams": {"n_stepz": 3}}, "no argument 'n_stepz'"),
     ({"address": f"127.0.0.1:{_closed_port()}"}, "no Ray cluster reachable"),
     ({"address": "nowhere"}, "--address must be host:port"),
+    ({"curve_points": -1}, "--curve-points must be a non-negative integer"),
+    ({"curve_points": 2.5}, "--curve-points must be a non-negative integer"),
+    ({"curve_points": "5"}, "--curve-points must be a non-negative integer"),
+    ({"curve_episodes": 0}, "--curve-episodes must be a positive integer"),
+    ({"curve_episodes": 1.5}, "--curve-episodes must be a positive integer"),
+    ({"curve_episodes": 3}, "--curve-episodes must be at most --episodes (2)"),
 ])
 def test_bad_input_fails_before_anything_is_written(tmp_path, change, needle):
     out = tmp_path / "bench"
@@ -169,6 +175,74 @@ def test_statistics_equal_rliable_on_the_trials_scores(serial_tiny):
             assert (folder / name).exists(), name
 
 
+def test_eval_curve_points_and_last_point_is_the_final_evaluation(serial_tiny):
+    """Every trial has an evaluation curve: step 0 (the untrained policy), the first 4 of the 5 checkpoints (every
+    256 // 5 = 51 -> 50 steps with 2 envs) and the final model at the trained steps; its last point is the final
+    evaluation's mean return over the same first curve_episodes (= min(5, episodes) = 2) seeds, to the last bit."""
+    results = _results(serial_tiny)
+    assert results["metadata"]["curve_points"] == 5 and results["metadata"]["curve_episodes"] == 2
+    for t in results["trials"]:
+        curve = t["eval_curve"]
+        assert curve["steps"] == [0, 50, 100, 150, 200, t["trained_timesteps"]] and t["trained_timesteps"] == 256
+        assert len(curve["returns"]) == 6 and all(np.isfinite(curve["returns"]))
+        assert curve["returns"][-1] == float(np.mean(t["returns"][:2]))
+        ckpts = sorted(p.name for p in (serial_tiny / t["folder"] / "checkpoints").glob("model_*_steps.zip"))
+        assert len(ckpts) == 6  # model_0 plus the 5 checkpoints of CheckpointCallback, no more
+    assert "Learning curves: evaluation return vs training steps" in (serial_tiny / "report.md").read_text()
+
+
+def test_eval_curve_point_equals_an_independent_evaluation_of_its_checkpoint(serial_tiny):
+    """Point k: load checkpoint k with PPO.load and its own VecNormalize statistics (not the final ones), play the
+    shared seeds with the evaluation runner: the same mean return."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import vsenvs  # noqa: F401
+    from agents.evaluate import run_episode
+    from agents.policies import EvalPolicy
+
+    class Independent(EvalPolicy):
+        label, spec, kind = "independent", "independent", "model"
+
+        def __init__(self, model, stats):
+            self.model, self.stats = model, stats
+
+        def act(self, observation, info):
+            return self.model.predict(self.stats.normalize_obs(observation), deterministic=True)[0]
+
+    def venv():
+        return DummyVecEnv([lambda: gym.make("vsenvs/PointDepth-v0")])
+
+    t = _results(serial_tiny)["trials"][1]
+    run = serial_tiny / t["folder"]
+    final = VecNormalize.load(str(run / "vecnormalize.pkl"), venv())
+    for k in (0, 2):
+        step = t["eval_curve"]["steps"][k]
+        model = PPO.load(str(run / "checkpoints" / f"model_{step}_steps.zip"), device="cpu")
+        stats = VecNormalize.load(str(run / "checkpoints" / f"model_vecnormalize_{step}_steps.pkl"), venv())
+        stats.training = False
+        assert not np.array_equal(stats.obs_rms.mean, final.obs_rms.mean)  # its own statistics, not the final ones
+        env = gym.make("vsenvs/PointDepth-v0")
+        try:
+            returns = [float(np.sum(run_episode(env, Independent(model, stats), seed=1000 + i).reward))
+                       for i in range(2)]
+        finally:
+            env.close()
+        assert t["eval_curve"]["returns"][k] == float(np.mean(returns))
+
+
+def test_no_eval_curve_with_zero_points(tmp_path):
+    out = tmp_path / "bench"
+    results = run_benchmark(BenchmarkArgs(out=str(out), **{**TINY, "seeds": "0", "timesteps": 128,
+                                                           "curve_points": 0}), command="test")
+    assert results["trials"][0]["eval_curve"] == {"steps": [], "returns": []}
+    steps = sorted(int(p.name.split("_")[1]) for p in (out / results["trials"][0]["folder"] / "checkpoints")
+                   .glob("model_*_steps.zip"))
+    assert steps == [32, 64, 96, 128]  # the usual checkpoints (every budget // 4 steps), no untrained model
+    assert (out / "figures" / "learning_curves.png").is_file()
+
+
 def _tree_digest(folder: Path) -> dict[str, str]:
     return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(folder.rglob("*")) if p.is_file()}
@@ -203,13 +277,14 @@ def test_killed_benchmark_resumes_to_the_uninterrupted_results(tmp_path, serial_
     assert again["metadata"]["tasks_run"] == 0
 
 
-def test_resume_refuses_other_settings(tmp_path, serial_tiny):
+@pytest.mark.parametrize("change", [{"episodes": 3}, {"curve_points": 3}, {"curve_episodes": 1}])
+def test_resume_refuses_other_settings(tmp_path, serial_tiny, change):
     import shutil
 
     out = tmp_path / "bench"
     shutil.copytree(serial_tiny, out)
     with pytest.raises(ValueError, match="other settings"):
-        run_benchmark(BenchmarkArgs(out=str(out), resume=True, **{**TINY, "episodes": 3}))
+        run_benchmark(BenchmarkArgs(out=str(out), resume=True, **{**TINY, **change}))
 
 
 def test_an_interrupted_report_swap_leaves_the_previous_report(tmp_path, serial_tiny):
@@ -219,7 +294,7 @@ def test_an_interrupted_report_swap_leaves_the_previous_report(tmp_path, serial_
     shutil.copytree(serial_tiny, out)
     before = {n: (out / n).read_bytes() for n in ("results.json", "report.md", "report.html")}
     broken = _results(out)
-    broken["trials"][0]["learning_curve"] = {"steps": [1.0], "returns": "not numbers"}
+    broken["trials"][0]["eval_curve"] = {"steps": [1.0], "returns": "not numbers"}
     with pytest.raises((TypeError, ValueError)):
         write_benchmark_report(broken, out)
     assert {n: (out / n).read_bytes() for n in before} == before
