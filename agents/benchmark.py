@@ -19,10 +19,23 @@ Tasks:
 
 * a **trial** trains through :func:`agents.train.train` (the code of ``train.py``; one torch thread) into its usual
   run folder ``DIR/trials/<env>/<algo>/seed_<s>/``, evaluates the trained policy on the shared evaluation seeds
-  ``eval_seed + i`` (``i < episodes``), and writes ``trial.json`` last, atomically: the completion marker;
+  ``eval_seed + i`` (``i < episodes``), computes its **evaluation curve** and writes ``trial.json`` last,
+  atomically: the completion marker;
 * a **baseline evaluation** per environment runs the env's default baselines (:attr:`vsenvs.registry.EnvSpec.baselines`)
   plus ``random`` once on the same seeds (they are deterministic given the seed) into ``DIR/baselines/<env>/``
   (a report folder and the marker ``baselines.json``).
+
+Evaluation curve (``eval_curve: {"steps", "returns"}`` of each trial; the report's learning curves): with
+``curve_points`` = P > 0 (``--curve-points``, default 5) the trial's checkpoints are saved every ``timesteps // P``
+steps (rounded down to a multiple of ``n_envs`` by CheckpointCallback) and the untrained policy as
+``checkpoints/model_0_steps.zip``; the points are step 0, the first P - 1 checkpoints and the final ``model.zip`` at the
+trained steps (not the checkpoint at the budget, which is saved inside PPO's last rollout, before its last update).
+Each point's model, with its own VecNormalize statistics, is evaluated by :func:`agents.evaluate.evaluate`
+(deterministic actions, a fresh environment) on the first ``curve_episodes`` shared seeds (``--curve-episodes``,
+default 5 or ``--episodes`` if fewer, at most ``--episodes``), and the point is the mean return: the last point
+equals the final evaluation's mean over those episodes. ``--curve-points 0``: no curve, the checkpoints every
+``timesteps // 4`` steps as before. ``learning_curve`` keeps the mean training-episode return (stochastic policy,
+training seeds, ``train_episodes.csv``) per step bin; it is not plotted.
 
 A trial's results do not depend on where it ran (serial, local Ray with any number of workers, a cluster): same
 seeds, one torch thread, CPU. ``--resume`` reruns only the tasks without a marker (a partly written trial folder is
