@@ -110,6 +110,26 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     assert "--seeds" in capsys.readouterr().err and not out.exists()
 
 
+def test_curve_options_from_the_command_line_and_the_config_file(tmp_path, capsys):
+    from agents.cli import main
+
+    out = tmp_path / "bench"
+    for flags in (["--curve-points", "-1"], ["--curve-episodes", "0"], ["--curve-episodes", "21"]):
+        with pytest.raises(SystemExit) as exc:
+            main(["benchmark", "--envs", "vsenvs/PointDepth-v0", *flags, "--out", str(out)])
+        assert exc.value.code == 2 and flags[0] in capsys.readouterr().err and not out.exists()
+    cfg = tmp_path / "suite.yml"
+    cfg.write_text("envs: [vsenvs/PointDepth-v0]\nepisodes: 4\ncurve_points: 3\ncurve_episodes: 2\n")
+    plan = plan_benchmark(BenchmarkArgs(out=str(out), config=str(cfg)))
+    assert (plan.curve_points, plan.curve_episodes) == (3, 2)
+    assert plan.settings["curve_points"] == 3 and plan.settings["curve_episodes"] == 2
+    assert plan_benchmark(BenchmarkArgs(out=str(out), config=str(cfg), curve_points=0)).curve_points == 0
+    cfg.write_text("envs: [vsenvs/PointDepth-v0]\ncurve_points: two\n")
+    with pytest.raises(ValueError, match="--curve-points must be a non-negative integer"):
+        plan_benchmark(BenchmarkArgs(out=str(out), config=str(cfg)))
+    assert not out.exists()
+
+
 def test_parse_seeds_and_address():
     assert parse_seeds("0,1,2") == [0, 1, 2]
     assert parse_seeds("0-3,7") == [0, 1, 2, 3, 7]
