@@ -767,7 +767,7 @@ def run_benchmark(args: BenchmarkArgs, command: str | None = None) -> dict[str, 
 def normalized_score(mean_return: float, random_return: float, best_return: float) -> float:
     """``(R - R_random) / (R_best - R_random)``; NaN when the best baseline does no better than random."""
     span = best_return - random_return
-    if not math.isfinite(span) or abs(span) < 1e-12:
+    if not math.isfinite(span) or span < 1e-12:  # a best baseline below random would flip every score's sign
         return math.nan
     return float((mean_return - random_return) / span)
 

@@ -4,6 +4,8 @@ the serial run, an interrupted report swap leaves the previous report."""
 
 from __future__ import annotations
 
+import math
+
 import hashlib
 import json
 import os
@@ -24,6 +26,7 @@ from agents.benchmark import (
     BOOTSTRAP_REPS,
     BenchmarkArgs,
     check_address,
+    normalized_score,
     parse_seeds,
     plan_benchmark,
     run_benchmark,
@@ -368,3 +371,11 @@ def test_must_show_local_ray_two_workers_equals_serial(tmp_path):
     assert len(serial["trials"]) == 4
     assert _trial_results(ray) == _trial_results(serial)
     assert _comparable(ray) == _comparable(serial)
+
+
+def test_normalised_score_is_undefined_when_the_best_baseline_is_not_above_random() -> None:
+    """0 at random, 1 at the best baseline; NaN (not a sign-flipped number) when no baseline beats random."""
+    assert normalized_score(-5.0, -10.0, -5.0) == 1.0 and normalized_score(-10.0, -10.0, -5.0) == 0.0
+    assert normalized_score(-2.5, -10.0, -5.0) == 1.5
+    assert math.isnan(normalized_score(-1.0, -5.0, -848.0))  # a best baseline worse than random
+    assert math.isnan(normalized_score(-1.0, -5.0, -5.0))
