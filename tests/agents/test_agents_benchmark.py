@@ -4,10 +4,9 @@ the serial run, an interrupted report swap leaves the previous report."""
 
 from __future__ import annotations
 
-import math
-
 import hashlib
 import json
+import math
 import os
 import signal
 import socket
