@@ -30,12 +30,69 @@ default:
     net_arch: [64, 64]
     activation_fn: tanh
 
-# The default run of `python train.py` (about 10 minutes on 2 cores, evaluation and report included).
+# The default run of `python train.py` (about 10 minutes on 2 cores, evaluation and report included). Its table in
+# the README comes from these settings: keep them.
 vsenvs/PointDepth-v0:
   n_timesteps: 400000
 
+# Budgets of the default suite (benchmarks/suite.yml, 3 seeds each): chosen so that the whole suite, 39 trials and
+# the baselines' evaluations, takes about 2 hours with --workers 2 on a slow day of 2 cores (PPO at about 1,000
+# steps/s per worker) and about a third of that on a fast one. What was tried, each with seed 0 and 10 evaluation
+# episodes on the seeds 1000-1009 (`vsenvs benchmark --envs <id> --seeds 0 --episodes 10 --timesteps <n>
+# [--hyperparams ...]`; score: (R - R_random) / (R_best - R_random), success: episodes that succeeded):
+#   SphereRadius    defaults, 150k: score 0.98, success 10/10.
+#   CylinderRadius  defaults, 150k: 0.72, 8/10; 300k: 0.73, 8/10 (the two failures lose the cylinder in the first
+#                   4-7 steps in both). More steps did not help: 200k.
+#   PlaneStructure  defaults, 150k: 1.00, 10/10.
+#   IBVSReach       defaults, 150k: 0.95, 0/10 (final task error 0.035 against a tolerance of 0.005); 300k: 0.93,
+#                   0/10. PPO gets near the goal and does not finish precisely; the residual over an analytic law
+#                   (ppo+<law> in the suite) is the remedy tried: 200k.
+#   ActiveIBVS      defaults, 150k: 1.14, 0/10; 300k: 1.17, 2/10: 200k.
+#   MobileServo     defaults, 150k: 1.09, 10/10.
+#   VisualInertialCalib  defaults, 150k: PPO learned to lose the target after 4 steps while a failure cost a flat
+#                   50 (the environment now charges the steps it skips); then 300k: 0.00 (loses it after about 50
+#                   steps); 300k with norm_reward: 0.52, 0/10 (keeps the target in 7/10, does not excite enough to
+#                   calibrate): norm_reward, 300k.
+#   ActiveSLAM      defaults, 150k with the flat collision charge: 0.70, 0/10 (3 of 10 episodes end on a post);
+#                   with the charge of the skipped steps, 300k: -0.35 (2 collisions, worse than random); 300k with
+#                   norm_reward: -0.29, no collision, never reaches the goal: norm_reward, 300k.
+#   DenseDepth, PhotometricServo: one rendered image per step (about 250 and 130 PPO steps/s on a fast day, against
+#                   2,000-4,000 for the others), so their budgets are what the suite's time allows, not what PPO
+#                   needs; smaller rollouts (4 x 128 steps) give PPO more updates in that budget.
+vsenvs/SphereRadius-v0:
+  n_timesteps: 200000
+
+vsenvs/CylinderRadius-v0:
+  n_timesteps: 200000
+
+vsenvs/PlaneStructure-v0:
+  n_timesteps: 200000
+
 vsenvs/IBVSReach-v0:
-  n_timesteps: 1000000
+  n_timesteps: 200000
 
 vsenvs/ActiveIBVS-v0:
-  n_timesteps: 1000000
+  n_timesteps: 200000
+
+vsenvs/VisualInertialCalib-v0:
+  n_timesteps: 300000
+  normalize: {norm_obs: true, norm_reward: true}
+
+vsenvs/MobileServo-v0:
+  n_timesteps: 200000
+
+vsenvs/ActiveSLAM-v0:
+  n_timesteps: 300000
+  normalize: {norm_obs: true, norm_reward: true}
+
+vsenvs/DenseDepth-v0:
+  n_timesteps: 20480
+  n_envs: 4
+  n_steps: 128
+  batch_size: 128
+
+vsenvs/PhotometricServo-v0:
+  n_timesteps: 10240
+  n_envs: 4
+  n_steps: 128
+  batch_size: 128

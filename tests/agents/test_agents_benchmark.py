@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from netns import ROOT, requires_netns, run_isolated
 from rliable import library as rly
 from rliable import metrics
@@ -146,8 +147,10 @@ def test_parse_seeds_and_address():
 def test_budget_comes_from_the_hyperparameter_file_unless_overridden(tmp_path):
     plan = plan_benchmark(BenchmarkArgs(out=str(tmp_path / "b"), envs="vsenvs/PointDepth-v0,vsenvs/IBVSReach-v0",
                                         seeds="0"))
-    assert {t.env_id: t.timesteps for t in plan.trials} == {"vsenvs/PointDepth-v0": 400_000,
-                                                            "vsenvs/IBVSReach-v0": 1_000_000}
+    table = yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text(encoding="utf-8"))
+    assert {t.env_id: t.timesteps for t in plan.trials} == {e: table[e]["n_timesteps"] for e in
+                                                            ("vsenvs/PointDepth-v0", "vsenvs/IBVSReach-v0")}
+    assert table["vsenvs/PointDepth-v0"]["n_timesteps"] == 400_000  # the README's default agent
     assert plan.baselines["vsenvs/IBVSReach-v0"][-1] == "random"
     plan = plan_benchmark(BenchmarkArgs(out=str(tmp_path / "b"), envs="vsenvs/PointDepth-v0", seeds="0",
                                         timesteps=999))
@@ -161,8 +164,10 @@ def test_config_file_grid(tmp_path):
     import vsenvs
 
     assert {e for e, _ in pairs} == set(vsenvs.ENV_IDS)
-    assert ("vsenvs/IBVSReach-v0", "ppo+ibvs:interaction=current,depth=estimated") in pairs
+    assert {p for p in pairs if p[1] != "ppo"} == {("vsenvs/IBVSReach-v0", "ppo+pbvs:pose=estimated"),
+                                                   ("vsenvs/ActiveIBVS-v0", "ppo+ibvs-active")}
     assert sorted({t.seed for t in plan.trials}) == [0, 1, 2]
+    assert len(plan.trials) == 3 * (len(vsenvs.ENV_IDS) + 2)
 
 
 def test_statistics_equal_rliable_on_the_trials_scores(serial_tiny):
