@@ -95,6 +95,7 @@ from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
 from agents.train import EPISODE_LOG, TrainArgs, algo_slug, plan_run, resolve_config
 
 __all__ = [
+    "suite_table",
     "BENCHMARK_SCHEMA",
     "BenchmarkArgs",
     "Trial",
@@ -711,7 +712,9 @@ def _run_on_ray(todo: list[dict[str, Any]], plan: BenchmarkPlan, progress: _Prog
                 task = queue.pop(0)
                 in_flight[remote.remote(task)] = task
             progress.set_running(len(in_flight))
-            ready, _ = ray.wait(list(in_flight), num_returns=1)
+            ready: list[Any] = []
+            while not ready:  # a timeout, so that Ctrl-C (KeyboardInterrupt) is seen between the waits
+                ready, _ = ray.wait(list(in_flight), num_returns=1, timeout=1.0)
             task = in_flight.pop(ready[0])
             on_result(task, ray.get(ready[0]))
     finally:
@@ -914,6 +917,32 @@ def _suite_table(results: Mapping[str, Any]) -> tuple[list[str], list[list[str]]
                     _pct(e["success_rate"]), _f(e["prob_improvement"], 2)]
         rows.append(row)
     return header, rows
+
+
+def suite_table(results: Mapping[str, Any]) -> str:
+    """The suite table in long form, one row per environment and algorithm (the README's table): the best
+    baseline with its mean return and success rate, then the algorithm's mean return over its seeds, IQM normalised
+    score [95 % CI], success rate and probability of improvement over that baseline. Markdown."""
+    from agents.report import _md_table
+
+    agg = {(a["env_id"], a["algo"]): a for a in results["aggregates"]}
+    rows = []
+    for env_id in results["metadata"]["envs"]:
+        b = results["baselines"][env_id]
+        best = b["best"]
+        base = [(best or "-") + (" (oracle)" if b["best_is_oracle"] else ""),
+                _f(b["policies"][best]["mean_return"], 1) if best else "-",
+                _pct(b["policies"][best]["success_rate"]) if best else "-"]
+        for algo in results["metadata"]["algos"]:
+            e = agg.get((env_id, algo))
+            if e is None:
+                continue
+            rows.append([env_slug(env_id), *base, f"{algo} (n={e['n_seeds']})", _f(e["mean_return"], 1),
+                         f"{_f(e['iqm'], 2)} [{_f(e['ci'][0], 2)}, {_f(e['ci'][1], 2)}]", _pct(e["success_rate"]),
+                         _f(e["prob_improvement"], 2)])
+    header = ["environment", "best baseline", "its return", "its success", "algorithm (seeds)", "return",
+              "IQM score [95 % CI]", "success", "P(> best)"]
+    return _md_table(header, rows)
 
 
 def _env_results(results: Mapping[str, Any], out: Path, env_id: str) -> dict[str, Any] | None:

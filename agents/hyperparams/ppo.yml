@@ -37,28 +37,29 @@ vsenvs/PointDepth-v0:
 
 # Budgets of the default suite (benchmarks/suite.yml, 3 seeds each): chosen so that the whole suite, 39 trials and
 # the baselines' evaluations, takes about 2 hours with --workers 2 on a slow day of 2 cores (PPO at about 1,000
-# steps/s per worker) and about a third of that on a fast one. What was tried, each with seed 0 and 10 evaluation
+# steps/s per worker) and about a quarter of that on a fast one (PPO at about 4,000 steps/s). What was tried, each with seed 0 and 10 evaluation
 # episodes on the seeds 1000-1009 (`vsenvs benchmark --envs <id> --seeds 0 --episodes 10 --timesteps <n>
 # [--hyperparams ...]`; score: (R - R_random) / (R_best - R_random), success: episodes that succeeded):
-#   SphereRadius    defaults, 150k: score 0.98, success 10/10.
+#   SphereRadius    defaults, 150k: score 0.98, success 10/10: 200k.
 #   CylinderRadius  defaults, 150k: 0.72, 8/10; 300k: 0.73, 8/10 (the two failures lose the cylinder in the first
 #                   4-7 steps in both). More steps did not help: 200k.
-#   PlaneStructure  defaults, 150k: 1.00, 10/10.
+#   PlaneStructure  defaults, 150k: 1.00, 10/10: 150k.
 #   IBVSReach       defaults, 150k: 0.95, 0/10 (final task error 0.035 against a tolerance of 0.005); 300k: 0.93,
 #                   0/10. PPO gets near the goal and does not finish precisely; the residual over an analytic law
-#                   (ppo+<law> in the suite) is the remedy tried: 200k.
-#   ActiveIBVS      defaults, 150k: 1.14, 0/10; 300k: 1.17, 2/10: 200k.
-#   MobileServo     defaults, 150k: 1.09, 10/10.
+#                   (ppo+<law> in the suite) is the remedy tried: 150k.
+#   ActiveIBVS      defaults, 150k: 1.14, 0/10; 300k: 1.17, 2/10: 150k.
+#   MobileServo     defaults, 150k: 1.09, 10/10: 150k.
 #   VisualInertialCalib  defaults, 150k: PPO learned to lose the target after 4 steps while a failure cost a flat
 #                   50 (the environment now charges the steps it skips); then 300k: 0.00 (loses it after about 50
 #                   steps); 300k with norm_reward: 0.52, 0/10 (keeps the target in 7/10, does not excite enough to
-#                   calibrate): norm_reward, 300k.
+#                   calibrate): norm_reward, 200k (the time of the suite).
 #   ActiveSLAM      defaults, 150k with the flat collision charge: 0.70, 0/10 (3 of 10 episodes end on a post);
 #                   with the charge of the skipped steps, 300k: -0.35 (2 collisions, worse than random); 300k with
-#                   norm_reward: -0.29, no collision, never reaches the goal: norm_reward, 300k.
+#                   norm_reward: -0.29, no collision, never reaches the goal: norm_reward, 200k (the time of the suite).
 #   DenseDepth, PhotometricServo: one rendered image per step (about 250 and 130 PPO steps/s on a fast day, against
 #                   2,000-4,000 for the others), so their budgets are what the suite's time allows, not what PPO
-#                   needs; smaller rollouts (4 x 128 steps) give PPO more updates in that budget.
+#                   needs (defaults, 20k steps of DenseDepth: -0.30; 10k of PhotometricServo: -0.06, both worse
+#                   than random); smaller rollouts (4 x 128 steps) give PPO more updates in that budget.
 vsenvs/SphereRadius-v0:
   n_timesteps: 200000
 
@@ -66,23 +67,23 @@ vsenvs/CylinderRadius-v0:
   n_timesteps: 200000
 
 vsenvs/PlaneStructure-v0:
-  n_timesteps: 200000
+  n_timesteps: 150000
 
 vsenvs/IBVSReach-v0:
-  n_timesteps: 200000
+  n_timesteps: 150000
 
 vsenvs/ActiveIBVS-v0:
-  n_timesteps: 200000
+  n_timesteps: 150000
 
 vsenvs/VisualInertialCalib-v0:
-  n_timesteps: 300000
+  n_timesteps: 200000
   normalize: {norm_obs: true, norm_reward: true}
 
 vsenvs/MobileServo-v0:
-  n_timesteps: 200000
+  n_timesteps: 150000
 
 vsenvs/ActiveSLAM-v0:
-  n_timesteps: 300000
+  n_timesteps: 200000
   normalize: {norm_obs: true, norm_reward: true}
 
 vsenvs/DenseDepth-v0:
