@@ -49,6 +49,7 @@ nav:
   - Maths: maths.md
   - Environments: environments.md
   - Baselines: baselines.md
+  - Suite benchmark: benchmark.md
   - Input policy: input-policy.md
   - Contributing: contributing.md
   - API:
