@@ -731,8 +731,10 @@ def run_benchmark(args: BenchmarkArgs, command: str | None = None) -> dict[str, 
         bench_file = plan.out / "benchmark.yml"
         description = {"schema": BENCHMARK_SCHEMA, "settings": _plain(plan.settings),
                        "trials": [dataclasses.asdict(t) for t in plan.trials], "baselines": plan.baselines}
-        if not bench_file.is_file():
-            bench_file.write_text(yaml.safe_dump(description, sort_keys=False), encoding="utf-8")
+        # The plan of this run (a resumed run may give the unfinished trials other budgets), swapped in atomically.
+        staged = bench_file.with_name(bench_file.name + ".tmp")
+        staged.write_text(yaml.safe_dump(description, sort_keys=False), encoding="utf-8")
+        os.replace(staged, bench_file)
         with open(plan.out / "command.txt", "a", encoding="utf-8") as fh:
             fh.write(plan.command + "\n")
         markers: dict[str, dict[str, Any]] = {}

@@ -304,6 +304,20 @@ def test_killed_benchmark_resumes_to_the_uninterrupted_results(tmp_path, serial_
     assert again["metadata"]["tasks_run"] == 0
 
 
+def test_a_resumed_run_records_its_own_plan(tmp_path, serial_tiny):
+    """benchmark.yml describes the plan of the latest run: resuming with a third seed adds its trial there (the two
+    finished trials are not rerun)."""
+    import shutil
+
+    out = tmp_path / "bench"
+    shutil.copytree(serial_tiny, out)
+    assert [t["seed"] for t in yaml.safe_load((out / "benchmark.yml").read_text())["trials"]] == [0, 1]
+    results = run_benchmark(BenchmarkArgs(out=str(out), resume=True, **{**TINY, "seeds": "0,1,2"}), command="test")
+    assert results["metadata"]["tasks_run"] == 1
+    assert [t["seed"] for t in yaml.safe_load((out / "benchmark.yml").read_text())["trials"]] == [0, 1, 2]
+    assert not list(out.glob("*.tmp"))
+
+
 @pytest.mark.parametrize("change", [{"episodes": 3}, {"curve_points": 3}, {"curve_episodes": 1}])
 def test_resume_refuses_other_settings(tmp_path, serial_tiny, change):
     import shutil
