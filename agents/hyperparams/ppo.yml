@@ -41,8 +41,8 @@ vsenvs/PointDepth-v0:
 # episodes on the seeds 1000-1009 (`vsenvs benchmark --envs <id> --seeds 0 --episodes 10 --timesteps <n>
 # [--hyperparams ...]`; score: (R - R_random) / (R_best - R_random), success: episodes that succeeded):
 #   SphereRadius    defaults, 150k: score 0.98, success 10/10: 200k.
-#   CylinderRadius  defaults, 150k: 0.72, 8/10; 300k: 0.73, 8/10 (the two failures lose the cylinder in the first
-#                   4-7 steps in both). More steps did not help: 200k.
+#   CylinderRadius  defaults, 150k: 0.72, 8/10; 300k: 0.73, 8/10 (the two failures lose the cylinder after 15-21
+#                   steps at 150k, after 4-7 at 300k). More steps did not help: 200k.
 #   PlaneStructure  defaults, 150k: 1.00, 10/10: 150k.
 #   IBVSReach       defaults, 150k: 0.95, 0/10 (final task error 0.035 against a tolerance of 0.005); 300k: 0.93,
 #                   0/10. PPO gets near the goal and does not finish precisely; the residual over an analytic law
