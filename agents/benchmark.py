@@ -778,16 +778,28 @@ def normalized_score(mean_return: float, random_return: float, best_return: floa
 
 
 def _iqm_interval(scores: np.ndarray, reps: int = BOOTSTRAP_REPS) -> tuple[float, list[float]]:
-    """rliable's IQM of a (runs, tasks) score matrix and its 95 % stratified-bootstrap interval (RandomState(0))."""
+    """rliable's IQM of a (runs, tasks) score matrix and its 95 % stratified-bootstrap interval, reproducibly.
+
+    rliable 1.2.0's ``StratifiedBootstrap.update_indices`` draws its resamples with ``np.random.choice``, numpy's
+    global generator, whatever ``random_state`` says: the global generator is seeded (0) for the call and its state
+    restored afterwards. (With a single task and three runs the percentile interval is, with all but certainty,
+    the range of the runs, which hid this; over several tasks two calls differed in the third decimal.)
+    """
     import warnings
 
     from rliable import library as rly
     from rliable import metrics
 
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
-        point, interval = rly.get_interval_estimates({"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]),
-                                                     reps=reps, random_state=np.random.RandomState(0))
+    state = np.random.get_state()  # noqa: NPY002 (rliable reads it)
+    try:
+        np.random.seed(0)  # noqa: NPY002 (rliable reads it)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+            point, interval = rly.get_interval_estimates(
+                {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
+                random_state=np.random.RandomState(0))
+    finally:
+        np.random.set_state(state)  # noqa: NPY002 (rliable reads it)
     return float(point["x"][0]), [float(interval["x"][0, 0]), float(interval["x"][1, 0])]
 
 

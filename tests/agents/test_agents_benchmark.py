@@ -397,3 +397,17 @@ def test_normalised_score_is_undefined_when_the_best_baseline_is_not_above_rando
     assert normalized_score(-2.5, -10.0, -5.0) == 1.5
     assert math.isnan(normalized_score(-1.0, -5.0, -848.0))  # a best baseline worse than random
     assert math.isnan(normalized_score(-1.0, -5.0, -5.0))
+
+
+def test_bootstrap_intervals_are_reproducible_over_several_environments() -> None:
+    """rliable 1.2.0 resamples with numpy's global generator: the benchmark seeds it for each interval, so that two
+    computations over a (seeds, environments) matrix agree, and leaves the caller's generator where it was."""
+    from agents.benchmark import _iqm_interval
+
+    scores = np.random.default_rng(0).normal(1.0, 0.3, (3, 11))
+    np.random.seed(123)  # noqa: NPY002
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    first, second = _iqm_interval(scores), _iqm_interval(scores)
+    assert first == second
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
+    assert first[1][0] < first[0] < first[1][1]

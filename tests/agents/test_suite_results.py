@@ -42,8 +42,26 @@ def test_the_run_is_the_default_suite(results):
         assert t["trained_timesteps"] >= t["timesteps"]
 
 
-def test_scores_and_intervals_are_rliables_on_the_trials(results):
+def _rliable_iqm(scores: np.ndarray) -> tuple[float, list[float]]:
+    """IQM and 95 % stratified-bootstrap interval by rliable, 2000 resamples; rliable 1.2.0 resamples with numpy's
+    global generator (its random_state is not used), seeded 0 here as the benchmark does."""
     from rliable import library as rly
+    from rliable import metrics
+
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(0)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            point, interval = rly.get_interval_estimates(
+                {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=BOOTSTRAP_REPS,
+                random_state=np.random.RandomState(0))
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+    return float(point["x"][0]), [float(interval["x"][0, 0]), float(interval["x"][1, 0])]
+
+
+def test_scores_and_intervals_are_rliables_on_the_trials(results):
     from rliable import metrics
 
     for agg in results["aggregates"]:
@@ -55,18 +73,26 @@ def test_scores_and_intervals_are_rliables_on_the_trials(results):
             assert t["mean_return"] == pytest.approx(float(np.mean(t["returns"])), rel=1e-12)
             assert t["normalized_score"] == normalized_score(t["mean_return"], r_rand, r_best)
         scores = np.array([[t["normalized_score"]] for t in trials])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FutureWarning)
-            point, interval = rly.get_interval_estimates(
-                {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=BOOTSTRAP_REPS,
-                random_state=np.random.RandomState(0))
-        assert agg["iqm"] == float(point["x"][0])
-        assert agg["ci"] == [float(interval["x"][0, 0]), float(interval["x"][1, 0])]
+        iqm, ci = _rliable_iqm(scores)
+        assert agg["iqm"] == iqm and agg["ci"] == ci
         assert agg["prob_improvement"] == float(metrics.probability_of_improvement(scores, np.ones((1, 1))))
         assert math.isfinite(agg["iqm"])
+    for entry in results["suite"]:  # over the environments: (seeds, environments) matrices
+        scores = np.array([[next(t["normalized_score"] for t in results["trials"] if t["env_id"] == e
+                                 and t["algo"] == entry["algo"] and t["seed"] == s) for e in entry["envs"]]
+                           for s in results["metadata"]["seeds"]])
+        iqm, ci = _rliable_iqm(scores)
+        assert entry["iqm"] == iqm and entry["ci"] == ci, entry["algo"]
+        assert entry["prob_improvement"] == float(metrics.probability_of_improvement(
+            scores, np.ones((1, scores.shape[1]))))
+    assert [s["algo"] for s in results["suite"]][0] == "ppo" and len(results["suite"][0]["envs"]) == 11
 
 
 def test_readme_holds_the_table_of_the_committed_run(results):
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert suite_table(results) in readme, "README's suite table differs: python tools/suite_table.py"
+    ppo = results["suite"][0]
+    assert (f"Over the 11 environments PPO's IQM score is {ppo['iqm']:.2f} [{ppo['ci'][0]:.2f}, "
+            f"{ppo['ci'][1]:.2f}]") in readme
+    assert f"{results['metadata']['wall_time_s'] / 60:.1f} min" in readme  # the run's wall time
     assert "vsenvs benchmark --config benchmarks/suite.yml --workers 2 --out runs/suite" in readme
