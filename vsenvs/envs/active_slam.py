@@ -31,9 +31,9 @@ from vsenvs._checks import (
     check_size,
 )
 from vsenvs.camera import PinholeCamera
-from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, as_camera, failure_charge
+from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, as_camera, failure_charge, steps_left
 from vsenvs.estimators.ekf_slam import EKFSLAM
-from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS, env_spec
+from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
 from vsenvs.sim.diffdrive import DiffDriveRobot
 
@@ -439,8 +439,8 @@ class ActiveSLAMEnv(gym.Env):
             "task": -wts["task"] * min(dist / self._d0, TASK_CAP),
             "estimation": -wts["estimation"] * (min(pose_err, 1.0) + map_err),
             "effort": -wts["effort"] * (a0 * a0 + a1 * a1) / 2.0,
-            "collision": failure_charge(wts["collision"], self._worst_step_cost(), self._steps_left())
-            if collision else 0.0,
+            "collision": failure_charge(wts["collision"], self._worst_step_cost(),
+                                        steps_left(self.registered_id, self._t, self.dt)) if collision else 0.0,
         }
         reward = float(sum(terms.values()))
         success = dist < self.goal_tolerance and not collision
@@ -451,10 +451,6 @@ class ActiveSLAMEnv(gym.Env):
         """The largest cost of one step without a collision: task capped at TASK_CAP, estimation at 2, effort at w_u."""
         w = self.reward_weights
         return TASK_CAP * w["task"] + 2.0 * w["estimation"] + w["effort"]
-
-    def _steps_left(self) -> int:
-        """Steps of the registered time limit after the current one (``vsenvs.registry``)."""
-        return env_spec(self.registered_id).max_episode_steps - int(round(self._t / self.dt))
 
     # ------------------------------------------------------------------ measurement and filter
     def _measure_and_update(self) -> dict[str, Any]:

@@ -51,11 +51,11 @@ from vsenvs._checks import (
 )
 from vsenvs.camera import PinholeCamera
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
-from vsenvs.registry import CONTROL_MODES, ROBOTS
+from vsenvs.registry import CONTROL_MODES, ROBOTS, env_spec
 from vsenvs.sim import Simulation, make_robot
 
 __all__ = ["VisualServoEnv", "Measurement", "ROBOTS", "OBS_MODES", "MEASUREMENTS", "CONTROL_MODES", "REWARD_TERMS",
-           "failure_charge", "reward_row", "success_row", "end_row", "step_row", "end_rows"]
+           "failure_charge", "steps_left", "reward_row", "success_row", "end_row", "step_row", "end_rows"]
 
 OBS_MODES = ("features", "rgb", "rgb+features")
 MEASUREMENTS = ("projection", "image")
@@ -138,6 +138,12 @@ def failure_charge(weight: float, worst_step_cost: float, steps_left: int) -> fl
     ``VisualInertialCalib-v0`` when a failure cost 50).
     """
     return -(float(weight) + float(worst_step_cost) * max(int(steps_left), 0))
+
+
+def steps_left(env_id: str, t: float, dt: float) -> int:
+    """Steps of the time limit that ``vsenvs.registry`` declares for ``env_id`` after time ``t`` (s) of an episode
+    of ``dt``-second steps (the ``steps_left`` of :func:`failure_charge`)."""
+    return env_spec(env_id).max_episode_steps - int(round(t / dt))
 
 
 @njit(cache=True)

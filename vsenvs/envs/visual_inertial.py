@@ -10,12 +10,11 @@ import numpy as np
 from numba import njit
 
 from vsenvs._checks import check_choice
-from vsenvs.envs.base import Measurement, VisualServoEnv, failure_charge
+from vsenvs.envs.base import Measurement, VisualServoEnv, failure_charge, steps_left
 from vsenvs.envs.measure import measure_markers
 from vsenvs.estimators.attitude import VisualInertialEstimate, VisualInertialObserver
 from vsenvs.estimators.vi_kernels import rotation_error_deg, theta_u_deg
 from vsenvs.geometry import exp_so3, homogeneous, inverse, rotation_about
-from vsenvs.registry import env_spec
 from vsenvs.se3_kernels import mul4, rigid_between, se3_exp, se3_log
 from vsenvs.sim import DEFAULT_BPC, Imu
 
@@ -247,17 +246,13 @@ class VisualInertialCalibEnv(VisualServoEnv):
             "accel_bias": -w["accel_bias"] * min(e_a, 2.0),
             "effort": -w["effort"] * float(action @ action) / 6.0,
             "visibility": 0.0 if visible else failure_charge(w["visibility"], self._worst_step_cost(),
-                                                              self._steps_left()),
+                                                              steps_left(self.registered_id, self._t, self.dt)),
         }
 
     def _worst_step_cost(self) -> float:
         """The largest cost of one step that does not fail: each error term is capped at 2, the effort at w_u."""
         w = self.reward_weights
         return 2.0 * (w["rotation"] + w["gyro_bias"] + w["accel_bias"]) + w["effort"]
-
-    def _steps_left(self) -> int:
-        """Steps of the registered time limit after the current one (``vsenvs.registry``)."""
-        return env_spec(self.registered_id).max_episode_steps - int(round(self._t / self.dt))
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         summary = self._step_summary()
