@@ -31,7 +31,7 @@ from vsenvs._checks import (
     check_size,
 )
 from vsenvs.camera import PinholeCamera
-from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, as_camera, failure_charge, steps_left
+from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, SimulationLifecycle, as_camera, failure_charge, steps_left
 from vsenvs.estimators.ekf_slam import EKFSLAM
 from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
@@ -155,7 +155,7 @@ def _features(est: np.ndarray, cov: np.ndarray, goal: np.ndarray, vw: np.ndarray
         out[k + 4] = 1.0 if visible[i] else 0.0
 
 
-class ActiveSLAMEnv(gym.Env):
+class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     """Reach a goal on a differential-drive base while an EKF-SLAM keeps the pose and the landmark map accurate.
 
     ## Description
@@ -388,8 +388,7 @@ class ActiveSLAMEnv(gym.Env):
             self.sim.add_points(f"marker{i}", np.array([[x, y, h]]), radius=0.06, rgba=colour)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if self._closed:
-            raise RuntimeError("ActiveSLAMEnv is closed: make a new environment instead of reset()")
+        self._refuse_reset_after_close()
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
         options = dict(options or {})
@@ -419,9 +418,7 @@ class ActiveSLAMEnv(gym.Env):
 
     def step(self, action: np.ndarray):
         if not self._started:
-            if self._closed:
-                raise RuntimeError("ActiveSLAMEnv is closed: step() after close() is not allowed")
-            raise RuntimeError("call reset() before step()")
+            self._refuse_step()
         a0, a1 = self._check_action(action)
         step = self.robot._apply(a0 * self.max_linear_velocity, a1 * self.max_angular_velocity, self.dt)
         r = self.robot.wheel_radius
@@ -552,15 +549,5 @@ class ActiveSLAMEnv(gym.Env):
             "time": float(self._t),
         }
 
-    def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        return self.sim.render(self.camera, self.robot.camera_pose())
-
-    def close(self) -> None:
-        sim = getattr(self, "sim", None)
-        if sim is not None:
-            sim.close()
+    def _forget_episode(self) -> None:
         self._started = False
-        self._closed = True
-        super().close()

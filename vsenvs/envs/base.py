@@ -54,8 +54,23 @@ from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.registry import CONTROL_MODES, ROBOTS, env_spec
 from vsenvs.sim import Simulation, make_robot
 
-__all__ = ["VisualServoEnv", "Measurement", "ROBOTS", "OBS_MODES", "MEASUREMENTS", "CONTROL_MODES", "REWARD_TERMS",
-           "failure_charge", "steps_left", "reward_row", "success_row", "end_row", "step_row", "end_rows"]
+__all__ = [
+    "VisualServoEnv",
+    "SimulationLifecycle",
+    "Measurement",
+    "ROBOTS",
+    "OBS_MODES",
+    "MEASUREMENTS",
+    "CONTROL_MODES",
+    "REWARD_TERMS",
+    "failure_charge",
+    "steps_left",
+    "reward_row",
+    "success_row",
+    "end_row",
+    "step_row",
+    "end_rows",
+]
 
 OBS_MODES = ("features", "rgb", "rgb+features")
 MEASUREMENTS = ("projection", "image")
@@ -214,7 +229,43 @@ def end_rows(go: np.ndarray, weights: np.ndarray, est_err: np.ndarray, task_err:
             success[b] = hold[b] >= hold_time - 1e-9
 
 
-class VisualServoEnv(gym.Env):
+class SimulationLifecycle:
+    """The lifecycle every environment that owns a ``Simulation`` (``self.sim``), a camera (``self.camera``) and a
+    robot (``self.robot``, with ``camera_pose()``) shares: ``render`` of the camera's view, ``close`` (the simulation
+    released once; reset and step refused afterwards) and the RuntimeErrors of a reset after close and of a step
+    before reset or after close. A class sets ``self._closed = False`` on construction and defines
+    :meth:`_forget_episode`, which makes the next step refuse until a reset."""
+
+    _closed: bool
+
+    def _forget_episode(self) -> None:
+        raise NotImplementedError
+
+    def _refuse_reset_after_close(self) -> None:
+        if self._closed:
+            raise RuntimeError(f"{type(self).__name__} is closed: make a new environment instead of reset()")
+
+    def _refuse_step(self) -> None:
+        """Raise for a step that has no episode to continue (``self._closed`` says whether closing ended it)."""
+        if self._closed:
+            raise RuntimeError(f"{type(self).__name__} is closed: step() after close() is not allowed")
+        raise RuntimeError("call reset() before step()")
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self.sim.render(self.camera, self.robot.camera_pose())
+
+    def close(self) -> None:
+        sim = getattr(self, "sim", None)
+        if sim is not None:
+            sim.close()
+        self._forget_episode()
+        self._closed = True
+        super().close()
+
+
+class VisualServoEnv(SimulationLifecycle, gym.Env):
     """Base class of every vsenvs environment (see the module docstring for the step order).
 
     Subclasses set the class attributes below and implement the hooks ``_feature_bounds``, ``_spawn``,
@@ -433,8 +484,7 @@ class VisualServoEnv(gym.Env):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if self._closed:
-            raise RuntimeError(f"{type(self).__name__} is closed: make a new environment instead of reset()")
+        self._refuse_reset_after_close()
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
         options = dict(options or {})
@@ -454,9 +504,7 @@ class VisualServoEnv(gym.Env):
 
     def step(self, action: np.ndarray):
         if self._meas is None:
-            if self._closed:
-                raise RuntimeError(f"{type(self).__name__} is closed: step() after close() is not allowed")
-            raise RuntimeError("call reset() before step()")
+            self._refuse_step()
         a, u = self._action_and_twist(action)
         self._last_twist, meas = self._advance(u)
         self._t += self.dt
@@ -545,15 +593,5 @@ class VisualServoEnv(gym.Env):
         info.update(self._extra_info(meas))
         return info
 
-    def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        return self.sim.render(self.camera, self.robot.camera_pose())
-
-    def close(self) -> None:
-        sim = getattr(self, "sim", None)
-        if sim is not None:
-            sim.close()
+    def _forget_episode(self) -> None:
         self._meas = None
-        self._closed = True
-        super().close()
