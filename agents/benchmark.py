@@ -909,6 +909,15 @@ def _pct(x: Any) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f} %"
 
 
+def _best_cells(baselines: Mapping[str, Any], digits: int) -> list[str]:
+    """The suite tables' cells of an environment's best baseline: its label, mean return and success rate."""
+    best = baselines["best"]
+    if not best:
+        return ["-", "-", "-"]
+    return [best + (" (oracle)" if baselines["best_is_oracle"] else ""),
+            _f(baselines["policies"][best]["mean_return"], digits), _pct(baselines["policies"][best]["success_rate"])]
+
+
 def _suite_table(results: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     algos = results["metadata"]["algos"]
     header = ["environment", "best baseline", "its return", "its success"]
@@ -917,11 +926,7 @@ def _suite_table(results: Mapping[str, Any]) -> tuple[list[str], list[list[str]]
     rows = []
     agg = {(a["env_id"], a["algo"]): a for a in results["aggregates"]}
     for env_id in results["metadata"]["envs"]:
-        b = results["baselines"][env_id]
-        best = b["best"]
-        row = [env_slug(env_id), (best or "-") + (" (oracle)" if b["best_is_oracle"] else ""),
-               _f(b["policies"][best]["mean_return"], 2) if best else "-",
-               _pct(b["policies"][best]["success_rate"]) if best else "-"]
+        row = [env_slug(env_id), *_best_cells(results["baselines"][env_id], 2)]
         for a in algos:
             e = agg.get((env_id, a))
             if e is None:
@@ -942,11 +947,7 @@ def suite_table(results: Mapping[str, Any]) -> str:
     agg = {(a["env_id"], a["algo"]): a for a in results["aggregates"]}
     rows = []
     for env_id in results["metadata"]["envs"]:
-        b = results["baselines"][env_id]
-        best = b["best"]
-        base = [(best or "-") + (" (oracle)" if b["best_is_oracle"] else ""),
-                _f(b["policies"][best]["mean_return"], 1) if best else "-",
-                _pct(b["policies"][best]["success_rate"]) if best else "-"]
+        base = _best_cells(results["baselines"][env_id], 1)
         for algo in results["metadata"]["algos"]:
             e = agg.get((env_id, algo))
             if e is None:
