@@ -42,7 +42,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from baselines._base import ALL_ENVS, BaselinePolicy
+from baselines._base import ALL_ENVS, BaselinePolicy, finish_episode, play_episode
 from baselines.active import ActiveSfMPolicy, ConstantVelocityPolicy, RandomPolicy, VIExcitationPolicy
 from baselines.dense import ActiveDensePolicy
 from baselines.mobile import MobileIBVSPolicy
@@ -55,6 +55,8 @@ from vsenvs.registry import ENVS
 __all__ = [
     "BASELINES",
     "BaselinePolicy",
+    "play_episode",
+    "finish_episode",
     "make_baseline",
     "default_baselines",
     "parse_spec",

@@ -226,3 +226,24 @@ class BaselinePolicy:
     @property
     def max_angular_velocity(self) -> float:
         return float(self.base.max_angular_velocity)
+
+
+def finish_episode(env: Any, policy: BaselinePolicy, observation: Any,
+                   info: Mapping[str, Any]) -> tuple[dict[str, Any], int]:
+    """Drive ``env`` with ``policy`` from the current step (``observation`` and ``info`` of the last reset or step)
+    until the episode is terminated or truncated; returns the last info and the number of steps taken."""
+    steps = 0
+    while True:
+        observation, _, terminated, truncated, info = env.step(policy.predict(observation, info=info)[0])
+        steps += 1
+        if terminated or truncated:
+            return info, steps
+
+
+def play_episode(env: Any, policy: BaselinePolicy, seed: int) -> tuple[dict[str, Any], int]:
+    """One whole episode of ``policy`` from ``env.reset(seed=seed)`` (the policy reset with the same seed, which
+    only a stochastic baseline uses): the last info and the number of steps (:func:`finish_episode`)."""
+    observation, info = env.reset(seed=seed)
+    policy.reset(seed=seed)
+    return finish_episode(env, policy, observation, info)
+

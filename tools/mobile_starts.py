@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 import vsenvs  # noqa: F401  (registers the ids)
-from baselines import make_baseline
+from baselines import finish_episode, make_baseline
 from vsenvs.sim.diffdrive import CAMERA_FORWARD
 
 
@@ -30,12 +30,8 @@ def run(spec: str, episodes: int, first_seed: int) -> list[dict]:
         d = info["target_position"] - (np.array([x, y]) + CAMERA_FORWARD * np.array([math.cos(th), math.sin(th)]))
         beta = math.degrees(float(np.angle(np.exp(1j * (math.atan2(d[1], d[0]) - th)))))
         factor = float(info["depth_estimates"][0] / info["depths"][0])
-        policy.reset()
-        while True:
-            action, _ = policy.predict(obs, info=info)
-            obs, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                break
+        policy.reset(seed=seed)
+        info, _ = finish_episode(env, policy, obs, info)
         outcome = "success" if info["is_success"] else ("lost" if not info["visible"] else "timeout")
         rows.append({"seed": seed, "D": float(np.linalg.norm(d)), "beta": beta, "factor": factor,
                      "outcome": outcome, "task_error": float(info["task_error"])})

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 import vsenvs  # noqa: F401
-from baselines import make_baseline
+from baselines import make_baseline, play_episode
 
 
 def run(policy: str, seeds: range) -> np.ndarray:
@@ -19,14 +19,7 @@ def run(policy: str, seeds: range) -> np.ndarray:
     pol = make_baseline(policy, env)
     out = []
     for seed in seeds:
-        obs, info = env.reset(seed=seed)
-        pol.reset(seed=seed)
-        steps = 0
-        while True:
-            obs, _, terminated, truncated, info = env.step(pol.predict(obs, info=info)[0])
-            steps += 1
-            if terminated or truncated:
-                break
+        info, steps = play_episode(env, pol, seed)
         out.append((info["is_success"], info["collision"], steps * env.unwrapped.dt, info["pose_error"],
                     info["map_error"]))
     env.close()

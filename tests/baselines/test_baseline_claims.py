@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 import vsenvs  # noqa: F401
-from baselines import make_baseline
+from baselines import make_baseline, play_episode
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 
@@ -65,13 +65,8 @@ def median_interval(values: np.ndarray) -> tuple[float, float]:
 
 def rollout(env, policy, seed: int) -> tuple[dict, float]:
     """Run one episode to its end; returns the last info and the time of success (NaN when it did not succeed)."""
-    obs, info = env.reset(seed=seed)
-    policy.reset()
-    while True:
-        action, _ = policy.predict(obs, info=info)
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return info, (info["time"] if info["is_success"] else float("nan"))
+    info, _ = play_episode(env, policy, seed)
+    return info, (info["time"] if info["is_success"] else float("nan"))
 
 
 def test_the_readme_states_these_figures() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import vsenvs  # noqa: F401  (registers the ids)
-from baselines import BASELINES, make_baseline
+from baselines import BASELINES, make_baseline, play_episode
 from baselines.mobile import mobile_ibvs_velocity
 from vsenvs.envs.mobile_servo import point_depth_interaction
 from vsenvs.sim.diffdrive import DiffDriveRobot
@@ -111,13 +111,7 @@ def test_success_rate_over_seeds_is_high_but_not_total(env) -> None:
         policy = make_baseline(spec, env)
         ok = []
         for seed in range(40):
-            obs, info = env.reset(seed=seed)
-            policy.reset()
-            while True:
-                action, _ = policy.predict(obs, info=info)
-                obs, _, terminated, truncated, info = env.step(action)
-                if terminated or truncated:
-                    break
+            info, _ = play_episode(env, policy, seed)
             ok.append(info["is_success"])
         outcomes[spec] = np.mean(ok)
     assert 0.75 <= outcomes["mobile-ibvs"] < 1.0

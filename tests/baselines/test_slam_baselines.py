@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import vsenvs  # noqa: F401
-from baselines import make_baseline
+from baselines import make_baseline, play_episode
 from baselines.slam import arc_poses, dwa_scores, dynamic_window, go_to_goal, information_gain
 from tools.slam_errors import run as run_episodes
 from vsenvs.estimators.ekf_slam import motion
@@ -128,12 +128,7 @@ def test_policies_give_base_actions(slam_env, name: str) -> None:
 
 def test_go_to_goal_reaches_the_goal_through_the_free_corridor(slam_env) -> None:
     policy = make_baseline("go-to-goal", slam_env)
-    obs, info = slam_env.reset(seed=5)
-    policy.reset()
-    for _ in range(300):
-        obs, _, terminated, truncated, info = slam_env.step(policy.predict(obs, info=info)[0])
-        if terminated or truncated:
-            break
+    info, _ = play_episode(slam_env, policy, 5)  # to its end: success, collision or the 300-step limit
     assert info["is_success"] and not info["collision"]
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import vsenvs  # noqa: F401  (registers the ids)
-from baselines import make_baseline
+from baselines import make_baseline, play_episode
 from baselines.dense import top_direction
 from vsenvs.estimators.dense import observability_map
 
@@ -115,12 +115,7 @@ def test_active_dense_converges_faster_than_constant_velocity() -> None:
     times = {}
     for name in ("active-dense", "constant-velocity"):
         policy = make_baseline(name, e)
-        obs, info = e.reset(seed=1001)
-        policy.reset()
-        for _ in range(150):
-            obs, _, term, trunc, info = e.step(policy.predict(obs, info=info)[0])
-            if term or trunc:
-                break
+        info, _ = play_episode(e, policy, 1001)  # to its end: success or the 150-step limit
         times[name] = info["time"] if info["is_success"] else np.inf
     e.close()
     assert np.isfinite(times["active-dense"]) and times["active-dense"] < times["constant-velocity"], times
