@@ -174,27 +174,17 @@ def test_the_default_run_beats_random_on_point_depth(tmp_path):
     assert ppo["estimation_error_integral"]["median"] < rnd["estimation_error_integral"]["median"]
 
 
-def test_mobile_base_trains_and_reports_with_its_baseline(tmp_path):
-    """PPO on MobileServo (2-dof base actions, robot="diffdrive" by default), evaluated beside mobile-ibvs."""
-    run = tmp_path / "mobile"
-    result = train(TrainArgs(env="vsenvs/MobileServo-v0", timesteps=128, n_envs=2, hyperparams=TINY,
-                             eval_episodes=1, baselines=["mobile-ibvs"], out=str(run), progress_bar=False,
+@pytest.mark.parametrize(("env_id", "baseline"), [("vsenvs/MobileServo-v0", "mobile-ibvs"),
+                                                 ("vsenvs/ActiveSLAM-v0", "go-to-goal")])
+def test_wheeled_base_trains_and_reports_with_its_baseline(tmp_path, env_id, baseline):
+    """PPO on the wheeled-base environments (2-dof base actions, robot="diffdrive" by default; ActiveSLAM with its
+    EKF-SLAM in the env), evaluated beside one of the environment's baselines."""
+    run = tmp_path / "run"
+    result = train(TrainArgs(env=env_id, timesteps=128, n_envs=2, hyperparams=TINY,
+                             eval_episodes=1, baselines=[baseline], out=str(run), progress_bar=False,
                              tensorboard=False), command="train.py --test")
     assert result.model.num_timesteps == 128
     assert result.model.action_space.shape == (2,)
     results = load_results(run / "report")
     labels = [p["label"] for p in results["policies"]]
-    assert labels[0] == "ppo:model.zip" and "mobile-ibvs" in labels
-
-
-def test_active_slam_trains_and_reports_with_its_baselines(tmp_path):
-    """PPO on ActiveSLAM (2-dof base actions, EKF-SLAM in the env), evaluated beside go-to-goal."""
-    run = tmp_path / "slam"
-    result = train(TrainArgs(env="vsenvs/ActiveSLAM-v0", timesteps=128, n_envs=2, hyperparams=TINY,
-                             eval_episodes=1, baselines=["go-to-goal"], out=str(run), progress_bar=False,
-                             tensorboard=False), command="train.py --test")
-    assert result.model.num_timesteps == 128
-    assert result.model.action_space.shape == (2,)
-    results = load_results(run / "report")
-    labels = [p["label"] for p in results["policies"]]
-    assert labels[0] == "ppo:model.zip" and "go-to-goal" in labels
+    assert labels[0] == "ppo:model.zip" and baseline in labels
