@@ -487,20 +487,19 @@ def curve_checkpoints(run_dir: Path, points: int, trained_timesteps: int) -> lis
 
 def _eval_curve(task: Mapping[str, Any], result: Any) -> dict[str, Any]:
     """Mean deterministic evaluation return over the first ``curve_episodes`` shared seeds at each curve point
-    (:func:`curve_checkpoints`), each model evaluated by :func:`agents.evaluate.evaluate` in its own environment."""
+    (:func:`curve_checkpoints`): the models evaluated in one call of :func:`agents.evaluate.evaluate`, one
+    environment for all of them, as the final evaluation runs the model beside the baselines."""
     from agents.evaluate import evaluate
 
     config = result.config
-    label = f"{config.algo}+{config.residual.split(':')[0]}" if config.residual else config.algo
-    steps, returns = [], []
-    for step, path in curve_checkpoints(Path(result.run_dir), int(task["curve_points"]),
-                                        int(result.model.num_timesteps)):
-        res = evaluate(config.env, [f"{label}:{path}"], episodes=int(task["curve_episodes"]),
-                       seed=int(task["eval_seed"]), env_kwargs=config.env_kwargs, progress=False,
-                       command=task.get("command", "vsenvs benchmark"))
-        steps.append(int(step))
-        returns.append(float(np.mean([float(r["metrics"]["return"]) for r in res["episodes"]])))
-    return {"steps": steps, "returns": returns}
+    points = curve_checkpoints(Path(result.run_dir), int(task["curve_points"]), int(result.model.num_timesteps))
+    labels = [f"{config.model_label}@{step}" for step, _ in points]
+    res = evaluate(config.env, [f"{config.model_label}:{path}" for _, path in points],
+                   episodes=int(task["curve_episodes"]), seed=int(task["eval_seed"]), env_kwargs=config.env_kwargs,
+                   labels=labels, progress=False, command=task.get("command", "vsenvs benchmark"))
+    returns = [float(np.mean([float(r["metrics"]["return"]) for r in res["episodes"] if r["policy"] == label]))
+               for label in labels]
+    return {"steps": [int(step) for step, _ in points], "returns": returns}
 
 
 def _node() -> dict[str, str]:

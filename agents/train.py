@@ -138,6 +138,12 @@ class TrainConfig:
         """``"ppo"``, or ``"ppo+<baseline spec>"`` for a residual run."""
         return self.algo if self.residual is None else f"{self.algo}+{self.residual}"
 
+    @property
+    def model_label(self) -> str:
+        """The policy name of the trained model for ``vsenvs bench`` (``"<label>:<model.zip>"``): ``"ppo"``, or
+        ``"ppo+<baseline name>"`` for a residual run (the baseline's arguments are in the run folder)."""
+        return self.algo if self.residual is None else f"{self.algo}+{self.residual.split(':')[0]}"
+
     def as_yaml_data(self) -> dict[str, Any]:
         """Plain data for ``yaml.safe_dump``."""
         return _plain(dataclasses.asdict(self))
@@ -656,7 +662,7 @@ def evaluate_run(plan: RunPlan, model: Any, model_path: Path, extra_specs: Seque
 
     args, config = plan.args, plan.config
     specs_b = list(plan.eval_specs if extra_specs is None else extra_specs)
-    model_label = f"{config.algo}+{config.residual.split(':')[0]}" if config.residual else config.algo
+    model_label = config.model_label
     specs = [f"{model_label}:{model_path}", *specs_b]
     labels = [f"{model_label}:model.zip", *([None] * len(specs_b))]
     training = {"algo": config.algo_spec, "timesteps": int(model.num_timesteps), "n_envs": config.n_envs,
