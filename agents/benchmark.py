@@ -92,7 +92,7 @@ from agents.config import add_dataclass_arguments, dataclass_from_namespace
 from agents.envs import env_slug
 from agents.residual import parse_algo_spec
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
-from agents.train import EPISODE_LOG, TrainArgs, algo_slug, plan_run, resolve_config
+from agents.train import EPISODE_LOG, TrainArgs, algo_slug, list_checkpoints, plan_run, resolve_config
 
 __all__ = [
     "suite_table",
@@ -474,12 +474,7 @@ def curve_checkpoints(run_dir: Path, points: int, trained_timesteps: int) -> lis
     the one at the budget misses PPO's last gradient update. Each model file has its own VecNormalize statistics
     next to it (:func:`agents.policies.vecnormalize_path`).
     """
-    found = []
-    for p in (run_dir / "checkpoints").glob("model_*_steps.zip"):
-        n = p.name[len("model_"):-len("_steps.zip")]
-        if n.isdigit():
-            found.append((int(n), p))
-    found.sort()
+    found = list_checkpoints(run_dir / "checkpoints")
     start = [c for c in found if c[0] == 0]
     middle = [c for c in found if 0 < c[0] < trained_timesteps][:max(points - 1, 0)]
     return [*start, *middle, (int(trained_timesteps), run_dir / "model.zip")]

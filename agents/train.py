@@ -51,6 +51,7 @@ __all__ = [
     "resolve_config",
     "plan_run",
     "find_resume_checkpoint",
+    "list_checkpoints",
     "train",
     "build_parser",
     "main",
@@ -341,7 +342,8 @@ def algo_slug(algo: str) -> str:
     return re.sub(r"[^A-Za-z0-9+._-]", "_", str(algo).strip().lower().replace("=", "-"))
 
 
-def _checkpoints(folder: Path) -> list[tuple[int, Path]]:
+def list_checkpoints(folder: Path) -> list[tuple[int, Path]]:
+    """``(steps, path)`` of the checkpoint zips ``<prefix>_<steps>_steps.zip`` in ``folder``, by steps."""
     found = []
     for p in folder.glob("*_steps.zip"):
         m = re.match(r"^(.*)_(\d+)_steps\.zip$", p.name)
@@ -397,7 +399,7 @@ def find_resume_checkpoint(args: TrainArgs) -> tuple[Path, Path]:
         candidates = sorted((p for p in Path(args.runs_dir).glob(pattern) if p.is_dir()),
                             key=lambda p: p.stat().st_mtime, reverse=True)
     for run_dir in candidates:
-        found = [p for _, p in _checkpoints(run_dir / "checkpoints") if _complete_checkpoint(p)]
+        found = [p for _, p in list_checkpoints(run_dir / "checkpoints") if _complete_checkpoint(p)]
         if found:
             return found[-1], run_dir
     where = args.out if args.out is not None else \
