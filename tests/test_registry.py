@@ -9,7 +9,7 @@ import baselines
 import vsenvs
 from agents.config import load_hyperparams
 from agents.envs import check_env_id
-from vsenvs.registry import ENVS, KINDS, EnvSpec, env_spec, ids_of_kind
+from vsenvs.registry import ENVS, KINDS, EnvSpec, env_spec, ids_of_kind, spec_of_class
 
 
 def test_gym_registration_matches_the_registry():
@@ -85,3 +85,17 @@ def test_the_registry_lists_the_robots_the_environment_accepts(spec: EnvSpec):
     env.close()
     with pytest.raises(ValueError, match="robot must be one of"):
         gym.make(spec.id, robot="submarine")
+
+
+def test_spec_of_class_finds_each_class_and_its_subclasses() -> None:
+    """The reverse lookup the failure charge reads the time limit with: each registered class gives its own line,
+    a subclass its nearest registered base's, and an unregistered class raises."""
+    import importlib
+
+    for spec in ENVS:
+        module, name = spec.entry_point.split(":")
+        cls = getattr(importlib.import_module(module), name)
+        assert spec_of_class(cls) is spec
+        assert spec_of_class(type("Derived", (cls,), {})) is spec
+    with pytest.raises(ValueError, match="not a registered environment class"):
+        spec_of_class(dict)

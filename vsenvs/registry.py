@@ -121,6 +121,17 @@ def env_spec(env_id: str) -> EnvSpec:
     return spec
 
 
+def spec_of_class(cls: type) -> EnvSpec:
+    """The :class:`EnvSpec` whose entry point is ``cls``, or for a subclass that of its nearest registered base
+    class; ValueError when none in its bases is registered."""
+    by_entry = {spec.entry_point: spec for spec in ENVS}
+    for c in cls.__mro__:
+        spec = by_entry.get(f"{c.__module__}:{c.__qualname__}")
+        if spec is not None:
+            return spec
+    raise ValueError(f"{cls.__qualname__} is not a registered environment class, nor derived from one")
+
+
 def ids_of_kind(*kinds: str) -> tuple[str, ...]:
     """Ids of the environments of the given kinds (every id when none is given), in registry order."""
     for kind in kinds:

@@ -241,8 +241,6 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
     reward_term_names: ClassVar[tuple[str, ...]] = ("task", "estimation", "effort", "collision")
-    #: the id under which ``vsenvs.registry`` declares this class (its time limit sets the collision charge).
-    registered_id: ClassVar[str] = "vsenvs/ActiveSLAM-v0"
     default_reward_weights: ClassVar[dict[str, float]] = {"task": 1.0, "estimation": 1.0, "effort": 0.01,
                                                           "collision": 50.0}
     reset_options: ClassVar[tuple[str, ...]] = ("landmarks", "goal", "pose")
@@ -437,7 +435,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             "estimation": -wts["estimation"] * (min(pose_err, 1.0) + map_err),
             "effort": -wts["effort"] * (a0 * a0 + a1 * a1) / 2.0,
             "collision": failure_charge(wts["collision"], self._worst_step_cost(),
-                                        steps_left(self.registered_id, self._t, self.dt)) if collision else 0.0,
+                                        steps_left(self, self._t, self.dt)) if collision else 0.0,
         }
         reward = float(sum(terms.values()))
         success = dist < self.goal_tolerance and not collision

@@ -51,7 +51,7 @@ from vsenvs._checks import (
 )
 from vsenvs.camera import PinholeCamera
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
-from vsenvs.registry import CONTROL_MODES, ROBOTS, env_spec
+from vsenvs.registry import CONTROL_MODES, ROBOTS, spec_of_class
 from vsenvs.sim import Simulation, make_robot
 
 __all__ = [
@@ -155,10 +155,11 @@ def failure_charge(weight: float, worst_step_cost: float, steps_left: int) -> fl
     return -(float(weight) + float(worst_step_cost) * max(int(steps_left), 0))
 
 
-def steps_left(env_id: str, t: float, dt: float) -> int:
-    """Steps of the time limit that ``vsenvs.registry`` declares for ``env_id`` after time ``t`` (s) of an episode
-    of ``dt``-second steps (the ``steps_left`` of :func:`failure_charge`)."""
-    return env_spec(env_id).max_episode_steps - int(round(t / dt))
+def steps_left(env: object, t: float, dt: float) -> int:
+    """Steps of the time limit that ``vsenvs.registry`` declares for the class of ``env`` (or its nearest
+    registered base class) after time ``t`` (s) of an episode of ``dt``-second steps (the ``steps_left`` of
+    :func:`failure_charge`)."""
+    return spec_of_class(type(env)).max_episode_steps - int(round(t / dt))
 
 
 @njit(cache=True)

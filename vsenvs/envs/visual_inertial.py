@@ -96,8 +96,6 @@ class VisualInertialCalibEnv(VisualServoEnv):
     * v0: initial version.
     """
 
-    #: the id under which ``vsenvs.registry`` declares this class (its time limit sets the failure charge).
-    registered_id: ClassVar[str] = "vsenvs/VisualInertialCalib-v0"
     reward_term_names: ClassVar[tuple[str, ...]] = ("rotation", "gyro_bias", "accel_bias", "effort", "visibility")
     default_reward_weights: ClassVar[dict[str, float]] = {"rotation": 1.0, "gyro_bias": 1.0, "accel_bias": 1.0,
                                                           "effort": 0.01, "visibility": 50.0}
@@ -246,7 +244,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
             "accel_bias": -w["accel_bias"] * min(e_a, 2.0),
             "effort": -w["effort"] * float(action @ action) / 6.0,
             "visibility": 0.0 if visible else failure_charge(w["visibility"], self._worst_step_cost(),
-                                                              steps_left(self.registered_id, self._t, self.dt)),
+                                                              steps_left(self, self._t, self.dt)),
         }
 
     def _worst_step_cost(self) -> float:
