@@ -49,7 +49,11 @@ nav:
   - Maths: maths.md
   - Environments: environments.md
   - Baselines: baselines.md
+  - Command line: cli.md
   - Suite benchmark: benchmark.md
+  - Results: results.md
+  - Speed: speed.md
+  - Reliability: reliability.md
   - Input policy: input-policy.md
   - Contributing: contributing.md
   - API:

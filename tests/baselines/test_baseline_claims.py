@@ -1,5 +1,5 @@
-"""The README's headline claims ("Measured with the default (Panda) environments over many seeds"), checked against
-the numbers the README states, over the same seeds.
+"""The baselines' measured claims (docs/baselines.md#claims, "Measured with the default (Panda) environments over
+many seeds"), checked against the numbers the page states, over the same seeds.
 
 Run with ``make test-claims`` (``python -m pytest -m claims tests/baselines/test_baseline_claims.py -s``, which
 prints the measured figures); CI runs it after ``make test``. The claims are marked ``slow`` as well, so that the
@@ -13,7 +13,7 @@ How each figure is checked, with the confidence its seed count allows:
   measured median (between the order statistics ``x_(l)`` and ``x_(n + 1 - l)``, l the largest index with
   ``P(Bin(n, 1/2) < l) <= 0.025``);
 * "A vs B" comparisons of medians: the two 95 % intervals do not overlap, in the stated direction;
-* figures from two fixed seeds (VisualInertialCalib): equal to the README's within one unit of its last digit.
+* figures from two fixed seeds (VisualInertialCalib): equal to the page's within one unit of its last digit.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ import pytest
 import vsenvs  # noqa: F401
 from baselines import make_baseline, play_episode
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+PAGE = Path(__file__).resolve().parents[2] / "docs" / "baselines.md"
 
-#: The README's rows, as it states them (test_the_readme_states_these_figures keeps both in step).
+#: The page's rows, as it states them (test_the_page_states_these_figures keeps both in step).
 CLAIMS = {
     "ibvs": "| `IBVSReach-v0`, 100 seeds | `ibvs:interaction=current,depth=estimated` | success 99 %, median time "
             "4.28 s |",
@@ -69,10 +69,10 @@ def rollout(env, policy, seed: int) -> tuple[dict, float]:
     return info, (info["time"] if info["is_success"] else float("nan"))
 
 
-def test_the_readme_states_these_figures() -> None:
-    text = README.read_text(encoding="utf-8")
+def test_the_page_states_these_figures() -> None:
+    text = PAGE.read_text(encoding="utf-8")
     for name, row in CLAIMS.items():
-        assert row in text, f"README no longer states the {name} claim as tested here: {row}"
+        assert row in text, f"docs/baselines.md no longer states the {name} claim as tested here: {row}"
 
 
 def test_the_confidence_helpers() -> None:
@@ -92,7 +92,7 @@ def test_ibvs_with_estimated_depth_succeeds_99_percent_with_median_time_4_28_s()
     lo, hi = median_interval(times)
     print(f"IBVSReach-v0 (panda), ibvs current/estimated: success {k} of 100, median time {np.median(times):.2f} s "
           f"(95 % interval {lo:.2f}-{hi:.2f} s)")
-    assert consistent_rate(k, 100, 0.99), f"{k}/100 successes reject the README's 99 %"  # k >= 97
+    assert consistent_rate(k, 100, 0.99), f"{k}/100 successes reject the stated 99 %"  # k >= 97
     assert lo <= 4.28 <= hi
 
 
@@ -109,7 +109,7 @@ def test_active_sfm_reaches_the_depth_in_1_28_s_against_3_72_s_for_constant_velo
         intervals[name] = median_interval(t[np.isfinite(t)])
         print(f"PointDepth-v0 (panda), {name}: success {k} of 50, median time to success {np.nanmedian(t):.2f} s "
               f"(95 % interval {intervals[name][0]:.2f}-{intervals[name][1]:.2f} s)")
-        assert consistent_rate(k, 50, 1.0), f"{name}: {k}/50 successes, the README states 100 %"
+        assert consistent_rate(k, 50, 1.0), f"{name}: {k}/50 successes, the page states 100 %"
     assert intervals["active-sfm"][0] <= 1.28 <= intervals["active-sfm"][1]
     assert intervals["constant-velocity"][0] <= 3.72 <= intervals["constant-velocity"][1]
     assert intervals["active-sfm"][1] < intervals["constant-velocity"][0]
@@ -146,7 +146,7 @@ def test_vi_excitation_calibrates_the_camera_to_imu_rotation_as_stated(seed: int
     obs, info = env.reset(seed=seed)
     first = info["rotation_error_deg"]
     policy.reset()
-    for _ in range(800):  # past the success too, as the README's figure: the error after 40 s
+    for _ in range(800):  # past the success too, as the page's figure: the error after 40 s
         action, _ = policy.predict(obs, info=info)
         obs, _, _, truncated, info = env.step(action)
         if truncated or not info["visible"]:
@@ -155,5 +155,5 @@ def test_vi_excitation_calibrates_the_camera_to_imu_rotation_as_stated(seed: int
     print(f"VisualInertialCalib-v0 (free), vi-excitation, seed {seed}: {first:.2f} -> "
           f"{info['rotation_error_deg']:.4f} deg in {info['time']:.2f} s")
     assert abs(first - start) <= 0.01
-    assert abs(info["rotation_error_deg"] - end) <= 0.0015  # one unit of the README's last digit, and rounding
+    assert abs(info["rotation_error_deg"] - end) <= 0.0015  # one unit of the page's last digit, and rounding
     assert info["time"] <= 40.0 + 1e-9
