@@ -37,9 +37,11 @@ equals the final evaluation's mean over those episodes. ``--curve-points 0``: no
 ``timesteps // 4`` steps as before. ``learning_curve`` keeps the mean training-episode return (stochastic policy,
 training seeds, ``train_episodes.csv``) per step bin; it is not plotted.
 
-A trial's results do not depend on where it ran (serial, local Ray with any number of workers, a cluster): same
-seeds, one torch thread, CPU. ``--resume`` reruns only the tasks without a marker (a partly written trial folder is
-removed and the trial rerun from its start, so the results equal an uninterrupted run's).
+On one CPU type and software stack a trial's results do not depend on where it ran (serial, local Ray with any
+number of workers, a cluster), bit for bit: same seeds, one torch thread, CPU. Across CPU types the baselines are
+identical and trained policies agree statistically (docs/results.md#reproducibility). ``--resume`` reruns only the
+tasks without a marker (a partly written trial folder is removed and the trial rerun from its start, so the results
+equal an uninterrupted run's).
 
 Ray (tested with 2.60; ``pip install 'vsenvs[ray]'``): each task is a Ray core task with ``num_cpus=1`` and no
 retry; a local instance is started with ``ray.init(num_cpus=workers, include_dashboard=False)`` and shut down at the
