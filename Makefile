@@ -23,7 +23,7 @@ test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
-# The README's headline claims ("Measured with the default (Panda) environments over many seeds"); CI runs it.
+# The baselines' measured claims (docs/baselines.md#claims), over their seeds; CI runs it after `make test`.
 test-claims: $(STAMP)
 	$(PY) -m pytest -q -m claims tests/baselines/test_baseline_claims.py
 

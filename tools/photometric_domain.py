@@ -1,6 +1,6 @@
 """The convergence domain of the photometric law on PhotometricServo-v0, measured.
 
-    python tools/photometric_domain.py                   # the README table (30 to 60 minutes on 2 shared cores)
+    python tools/photometric_domain.py                   # docs/results.md's table (30-60 min on 2 shared cores)
     python tools/photometric_domain.py --seeds 3 --translations 0.02 --rotations 0
 
 For each initial displacement (a camera translation of norm t in a uniform direction, then a rotation of angle r

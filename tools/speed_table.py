@@ -1,4 +1,4 @@
-"""Print the README's speed tables from the JSON of ``vsenvs speed`` (``make bench`` writes ``runs/speed.json``).
+"""Print the speed tables of docs/speed.md from the JSON of ``vsenvs speed`` (``make bench``: ``runs/speed.json``).
 
     python tools/speed_table.py runs/speed.json
 """

@@ -1,10 +1,10 @@
 """``python -m vsenvs.compile``: compile and cache every numba kernel of the environments once, after installation.
 
 The kernels are compiled on first use (``cache=True``), which makes the first ``reset`` + ``step`` of an environment
-in a fresh installation take 15-30 s (the figures are in the README). This command runs every environment (both
-robots, projected and detected features, the rendered observation) and the batched vector environment for a few
-steps, so that the kernels are in the cache (next to the sources, or in ``NUMBA_CACHE_DIR``; see
-:mod:`vsenvs`) and later processes load them in about a second. ``make install`` (and so every ``make`` target)
+in a fresh installation take 15-30 s (the figures are in docs/speed.md#first-use). This command runs every
+environment (both robots, projected and detected features, the rendered observation) and the batched vector
+environment for a few steps, so that the kernels are in the cache (next to the sources, or in ``NUMBA_CACHE_DIR``;
+see :mod:`vsenvs`) and later processes load them in about a second. ``make install`` (and so every ``make`` target)
 runs it.
 
 Usage: ``python -m vsenvs.compile [--envs ID ...] [--quiet]``.

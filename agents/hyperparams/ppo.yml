@@ -31,7 +31,7 @@ default:
     activation_fn: tanh
 
 # The default run of `python train.py` (about 10 minutes on 2 cores, evaluation and report included). Its table in
-# the README comes from these settings: keep them.
+# the README (and docs/results.md#default-agent) comes from these settings: keep them.
 vsenvs/PointDepth-v0:
   n_timesteps: 400000
 

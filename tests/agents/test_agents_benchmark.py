@@ -150,7 +150,7 @@ def test_budget_comes_from_the_hyperparameter_file_unless_overridden(tmp_path):
     table = yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text(encoding="utf-8"))
     assert {t.env_id: t.timesteps for t in plan.trials} == {e: table[e]["n_timesteps"] for e in
                                                             ("vsenvs/PointDepth-v0", "vsenvs/IBVSReach-v0")}
-    assert table["vsenvs/PointDepth-v0"]["n_timesteps"] == 400_000  # the README's default agent
+    assert table["vsenvs/PointDepth-v0"]["n_timesteps"] == 400_000  # the default agent of `make train` (README)
     assert plan.baselines["vsenvs/IBVSReach-v0"][-1] == "random"
     plan = plan_benchmark(BenchmarkArgs(out=str(tmp_path / "b"), envs="vsenvs/PointDepth-v0", seeds="0",
                                         timesteps=999))

@@ -33,7 +33,7 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
         np.median(np.array(vec["rates"]) / np.array(sync["rates"])))
     table = capsys.readouterr().out
     assert "| vsenvs/PointDepth-v0 robot=free obs_mode=features |" in table and "Machine: " in table
-    # the README's tables from the JSON
+    # the tables of docs/speed.md from the JSON
     import importlib.util
     from pathlib import Path
 
