@@ -1,0 +1,338 @@
+"""The benchmark's plan: its arguments (:class:`BenchmarkArgs`, the command line generated from them, the
+``--config`` file), the seeds and the grid of trials, every check made before anything runs.
+
+:func:`plan_benchmark` resolves every trial's configuration with :func:`agents.train.plan_run` (the registry entry,
+the hyperparameters of ``agents/hyperparams/<algo>.yml`` under the env's key, whose ``n_timesteps`` is the training
+budget unless ``--timesteps`` overrides it, the env kwargs, the algorithm, the baseline of a residual
+``<algo>+<baseline>``) and checks the seeds, the output folder and the Ray address; anything wrong raises before any
+training and before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shlex
+import socket
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agents.config import add_dataclass_arguments
+from agents.envs import env_slug
+from agents.residual import parse_algo_spec
+from agents.runlock import LOCK_FILE, check_unlocked
+from agents.train import TrainArgs, algo_slug, plan_run, resolve_config
+
+__all__ = [
+    "BENCHMARK_SCHEMA",
+    "TRIAL_MARKER",
+    "BASELINE_MARKER",
+    "TRIAL_SETTINGS",
+    "BenchmarkArgs",
+    "Trial",
+    "BenchmarkPlan",
+    "parse_list",
+    "parse_seeds",
+    "check_address",
+    "plan_benchmark",
+    "build_parser",
+]
+
+BENCHMARK_SCHEMA = "vsenvs-benchmark/1"
+TRIAL_MARKER = "trial.json"
+BASELINE_MARKER = "baselines.json"
+#: The settings a trial's marker records; --resume refuses a marker written with other values.
+TRIAL_SETTINGS = ("episodes", "eval_seed", "env_kwargs", "hyperparams", "curve_points", "curve_episodes")
+
+
+
+
+@dataclass
+class BenchmarkArgs:
+    """Arguments of ``vsenvs benchmark`` (each becomes a ``--kebab-case`` option; the docstrings are the help)."""
+
+    envs: str | None = None
+    """Environment ids, comma separated (none: every registered id)."""
+    algos: str | None = None
+    """Algorithms, comma separated: ppo, sac, td3, or a residual <algo>+<baseline spec> (ppo+ibvs) (none: ppo)."""
+    seeds: str | None = None
+    """Training seeds: a comma list and/or ranges a-b (0,1,2 or 0-4) (none: 0,1,2)."""
+    timesteps: int | None = None
+    """Training budget of every trial (none: n_timesteps of each env's hyperparameter entry)."""
+    episodes: int | None = None
+    """Evaluation episodes per policy, on the shared seeds eval_seed + i (none: 20)."""
+    eval_seed: int | None = None
+    """Seed of the first evaluation episode (none: 1000)."""
+    curve_points: int | None = None
+    """Points of each trial's evaluation curve: the policy at curve_points evenly spaced steps of training (the
+    checkpoints, the last point the final model) plus the untrained policy at step 0; 0: no curve (none: 5)."""
+    curve_episodes: int | None = None
+    """Evaluation episodes per curve point, the first ones of the shared seeds (eval_seed + i, i < curve_episodes;
+    at most --episodes) (none: 5, or --episodes if fewer)."""
+    workers: int = 1
+    """Trials run at once: 1 runs them one after the other in this process (no Ray); N > 1 starts a local Ray with
+    N CPUs (or uses the cluster of --address)."""
+    address: str | None = None
+    """Address host:port of a running Ray cluster to run the trials on (ray start --head)."""
+    resume: bool = False
+    """Continue the benchmark in --out: run only the trials (and baseline evaluations) without a completion marker."""
+    out: str | None = None
+    """Benchmark folder (required)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Environment arguments of every trial and baseline, key=value (obs_mode=rgb: the pixels track, CNN policy)."""
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    """Hyperparameter overrides of every trial, key=value (dotted keys reach into dicts)."""
+    config: str | None = None
+    """A YAML file with any of these options (benchmarks/suite.yml); options given on the command line win. It may
+    also hold grid: a list of {envs: [...], algos: [...]} blocks (each env x algo x seed is a trial)."""
+    progress: bool = True
+    """Show the live progress (trials done / running / pending, ETA) on stderr."""
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One training run of the grid."""
+
+    env_id: str
+    algo: str
+    seed: int
+    timesteps: int
+
+    @property
+    def folder(self) -> str:
+        """``trials/<env>/<algo>/seed_<s>`` relative to the benchmark folder."""
+        return f"trials/{env_slug(self.env_id)}/{algo_slug(self.algo)}/seed_{self.seed}"
+
+
+@dataclass
+class BenchmarkPlan:
+    """A checked benchmark: the trials, the baselines of each environment, the settings shared by every task."""
+
+    out: Path
+    trials: list[Trial]
+    baselines: dict[str, list[str]]
+    episodes: int
+    eval_seed: int
+    env_kwargs: dict[str, Any]
+    hyperparams: dict[str, Any]
+    workers: int
+    address: str | None
+    resume: bool
+    command: str
+    settings: dict[str, Any] = field(default_factory=dict)
+    curve_points: int = 5
+    curve_episodes: int = 5
+
+    @property
+    def env_ids(self) -> list[str]:
+        """The environments, in the order of the trials."""
+        return list(dict.fromkeys(t.env_id for t in self.trials))
+
+    @property
+    def algos(self) -> list[str]:
+        """The algorithm specs, in the order of the trials."""
+        return list(dict.fromkeys(t.algo for t in self.trials))
+
+
+# ---------------------------------------------------------------------------------------------------- parsing
+def parse_list(text: Any, name: str) -> list[str]:
+    """A comma list (or a YAML list) as stripped strings; commas inside ``(...)`` and ``key=value`` pieces after a
+    ``:`` stay with the item before them (``ppo+ibvs:interaction=mean,depth=estimated,sac`` is two items)."""
+    from agents.policies import split_policy_list
+
+    if isinstance(text, (list, tuple)):
+        items = [str(t).strip() for t in text]
+    elif isinstance(text, str):
+        items = split_policy_list(text)
+    else:
+        raise ValueError(f"{name} must be a comma-separated list, got {text!r}")
+    items = [t for t in items if t]
+    if not items:
+        raise ValueError(f"{name} must name at least one item, got {text!r}")
+    if len(set(items)) != len(items):
+        raise ValueError(f"{name}: an item is given twice in {text!r}")
+    return items
+
+
+def parse_seeds(text: Any) -> list[int]:
+    """``"0,1,2"``, ``"0-4"``, ``"0,5-7"`` or a list of integers -> the seeds (non-negative, distinct, in order).
+
+    Raises:
+        ValueError: anything else, naming ``--seeds`` and the given text.
+    """
+    pieces = list(text) if isinstance(text, (list, tuple)) else str(text).split(",") if isinstance(text, (str, int)) \
+        else None
+    if pieces is None:
+        raise ValueError(f"--seeds must be a comma list of non-negative integers or ranges a-b, got {text!r}")
+    seeds: list[int] = []
+    for piece in pieces:
+        p = str(piece).strip()
+        try:
+            if "-" in p.lstrip("-") and not p.startswith("-"):
+                lo, hi = (int(x) for x in p.split("-", 1))
+                if hi < lo:
+                    raise ValueError
+                seeds += list(range(lo, hi + 1))
+            else:
+                seeds.append(int(p))
+        except ValueError:
+            raise ValueError(f"--seeds must be a comma list of non-negative integers or ranges a-b (0,1,2 or 0-4), "
+                             f"got {text!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds must be distinct non-negative integers, got {text!r}")
+    return seeds
+
+
+def check_address(address: str, timeout: float = 3.0) -> str:
+    """``address`` (``host:port``, optionally ``ray://``) if a TCP connection to it opens within ``timeout`` s.
+
+    Raises:
+        ValueError: a malformed address or nothing listening there, naming ``--address``.
+    """
+    text = str(address).strip()
+    bare = text.split("://", 1)[1] if "://" in text else text
+    host, colon, port = bare.rpartition(":")
+    if not colon or not host or not port.isdigit():
+        raise ValueError(f"--address must be host:port of a Ray cluster's head (e.g. 127.0.0.1:6379), got {address!r}")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--address {address!r}: no Ray cluster reachable at {host}:{port} within {timeout:g} s "
+                         f"({exc}); start one with 'ray start --head' or run without --address") from None
+    return text
+
+
+def _load_config(path: str) -> dict[str, Any]:
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"--config {path!r} does not exist")
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"--config {path!r} is not valid YAML ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"--config {path!r} must be a mapping of benchmark options")
+    known = {f.name for f in dataclasses.fields(BenchmarkArgs)} - {"config", "out", "resume", "address", "progress",
+                                                                    "workers"} | {"grid"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"--config {path!r}: unknown option(s) {', '.join(unknown)}; accepted: "
+                         f"{', '.join(sorted(known))}")
+    return data
+
+
+def _positive(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> BenchmarkPlan:
+    """Resolve and check the whole benchmark (module docstring); nothing is written and nothing trained.
+
+    Raises:
+        ValueError: an unknown env id, algorithm or residual baseline, hyperparameters an algorithm rejects, bad env
+            kwargs, unparsable ``--seeds``, a non-positive count, an unreachable ``--address``, a missing ``--out``,
+            an ``--out`` that holds something else (or a benchmark, without ``--resume``), or a folder in use.
+    """
+    import vsenvs
+
+    cfg = _load_config(args.config) if args.config else {}
+    def get(name: str, default: Any) -> Any:
+        value = getattr(args, name)
+        return value if value not in (None, {}) else cfg.get(name, default)
+
+    if not args.out:
+        raise ValueError("--out is required: the benchmark folder")
+    workers = _positive("--workers", args.workers)
+    seeds = parse_seeds(get("seeds", "0,1,2"))
+    episodes = _positive("--episodes", get("episodes", 20))
+    eval_seed = get("eval_seed", 1000)
+    if isinstance(eval_seed, bool) or not isinstance(eval_seed, int) or eval_seed < 0:
+        raise ValueError(f"--eval-seed must be a non-negative integer, got {eval_seed!r}")
+    timesteps = get("timesteps", None)
+    if timesteps is not None:
+        _positive("--timesteps", timesteps)
+    curve_points = get("curve_points", 5)
+    if isinstance(curve_points, bool) or not isinstance(curve_points, int) or curve_points < 0:
+        raise ValueError(f"--curve-points must be a non-negative integer (0: no evaluation curve), got "
+                         f"{curve_points!r}")
+    curve_episodes = get("curve_episodes", None)
+    if curve_episodes is None:
+        curve_episodes = min(5, episodes)
+    _positive("--curve-episodes", curve_episodes)
+    if curve_episodes > episodes:
+        raise ValueError(f"--curve-episodes must be at most --episodes ({episodes}): the curve's episodes are the "
+                         f"first ones of the final evaluation's seeds, got {curve_episodes!r}")
+    env_kwargs = dict(get("env_kwargs", {}) or {})
+    hyperparams = dict(get("hyperparams", {}) or {})
+    if args.envs is not None or args.algos is not None or "grid" not in cfg:
+        blocks = [{"envs": get("envs", None), "algos": get("algos", "ppo")}]
+    else:
+        blocks = cfg["grid"]
+        if not isinstance(blocks, list) or not all(isinstance(b, dict) and set(b) <= {"envs", "algos"}
+                                                   for b in blocks):
+            raise ValueError(f"--config {args.config!r}: grid must be a list of {{envs: [...], algos: [...]}}")
+    pairs: list[tuple[str, str]] = []
+    for block in blocks:
+        envs = parse_list(block["envs"], "--envs") if block.get("envs") is not None else list(vsenvs.ENV_IDS)
+        algos = parse_list(block.get("algos") or "ppo", "--algos")
+        for env_id in envs:
+            for algo in algos:
+                if (env_id, algo) not in pairs:
+                    pairs.append((env_id, algo))
+    trials: list[Trial] = []
+    baselines_of: dict[str, list[str]] = {}
+    for env_id, algo in pairs:
+        parse_algo_spec(algo)
+        targs = TrainArgs(env=env_id, algo=algo, timesteps=timesteps, seed=seeds[0], env_kwargs=env_kwargs,
+                          hyperparams=hyperparams, eval_episodes=episodes, eval_seed=eval_seed,
+                          baselines=None if env_id not in baselines_of else [], progress_bar=False)
+        try:
+            plan = plan_run(targs, check_folder=False)
+        except ValueError as exc:
+            raise ValueError(f"{env_id} x {algo}: {exc}") from exc
+        if env_id not in baselines_of:
+            baselines_of[env_id] = list(plan.eval_specs)
+        for s in seeds:
+            config = plan.config if s == seeds[0] else resolve_config(dataclasses.replace(targs, seed=s))
+            trials.append(Trial(env_id=plan.config.env, algo=algo, seed=s, timesteps=config.n_timesteps))
+    address = check_address(args.address) if args.address else None
+    if workers > 1 or address:
+        try:
+            import ray  # noqa: F401
+        except ImportError as exc:
+            raise ValueError("--workers > 1 and --address run the trials on Ray, which is not installed: "
+                             "pip install 'vsenvs[ray]'") from exc
+    out = Path(args.out).resolve()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file; give a folder")
+    check_unlocked(out)
+    if out.is_dir() and any(p.name != LOCK_FILE for p in out.iterdir()):
+        if not (out / "benchmark.yml").is_file():
+            raise ValueError(f"--out {str(out)!r} is a non-empty folder that is not a benchmark; choose another")
+        if not args.resume:
+            raise ValueError(f"--out {str(out)!r} holds a benchmark; continue it with --resume or choose another "
+                             "--out")
+    settings = {"episodes": episodes, "eval_seed": eval_seed, "env_kwargs": env_kwargs, "hyperparams": hyperparams,
+                "curve_points": curve_points, "curve_episodes": curve_episodes}
+    return BenchmarkPlan(out=out, trials=trials, baselines=baselines_of, episodes=episodes, eval_seed=eval_seed,
+                         env_kwargs=env_kwargs, hyperparams=hyperparams, workers=workers, address=address,
+                         resume=bool(args.resume), command=command if command is not None else shlex.join(sys.argv),
+                         settings=settings, curve_points=curve_points, curve_episodes=curve_episodes)
+
+
+def build_parser(prog: str = "vsenvs benchmark") -> argparse.ArgumentParser:
+    """The parser generated from :class:`BenchmarkArgs`."""
+    parser = argparse.ArgumentParser(
+        prog=prog, description="The suite benchmark: environment x algorithm x seed trials (train with the code of "
+                               "train.py, evaluate on shared seeds) against every environment's analytic baselines, "
+                               "serially or on Ray, resumable; IQM of baseline-normalised scores with 95 %% "
+                               "bootstrap intervals (rliable). Writes DIR/results.json, report.md and report.html.")
+    add_dataclass_arguments(parser, BenchmarkArgs)
+    return parser
