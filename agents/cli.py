@@ -24,6 +24,7 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 
@@ -35,6 +36,21 @@ def _first_line(text: str | None) -> str:
         if line.strip():
             return line.strip()
     return ""
+
+
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(~?)([^`]*)`")
+_LITERAL = re.compile(r"``([^`]*)``")
+_BOLD = re.compile(r"\*\*([^*]+)\*\*")
+_INLINE = re.compile(r"`([^`]*)`")
+
+
+def _plain_text(text: str) -> str:
+    """A docstring line as plain text for the terminal: ``:role:`target``` -> ``target`` (``:func:`~a.b``` -> ``b``,
+    as Sphinx shows it), double-backtick literals and single-backtick references -> their text, ``**bold**`` ->
+    ``bold``; a backtick or ``**`` left unpaired (a line cut inside a literal) is dropped."""
+    text = _ROLE.sub(lambda m: m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2), text)
+    text = _BOLD.sub(r"\1", _INLINE.sub(r"\1", _LITERAL.sub(r"\1", text)))
+    return text.replace("`", "").replace("**", "")
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -57,10 +73,10 @@ def cmd_list(args: argparse.Namespace) -> int:
                 doc = _first_line(getattr(module, cls_name).__doc__)
             except ModuleNotFoundError:
                 doc = "(not available yet: its module is missing)"
-        print(f"  {env_id:<32} {doc}")
+        print(f"  {env_id:<32} {_plain_text(doc)}")
     print("Baselines:")
     for name in baselines.BASELINES:
-        print(f"  {name:<32} {baselines.describe(name)}")
+        print(f"  {name:<32} {_plain_text(baselines.describe(name))}")
     return 0
 
 

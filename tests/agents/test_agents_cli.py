@@ -37,6 +37,29 @@ def test_list_prints_every_environment_and_baseline(capsys):
         assert sum(line.split()[0] == name for line in lines if line.strip()) == 1
 
 
+def test_plain_text_renders_docstring_markup():
+    from agents.cli import _plain_text
+
+    assert _plain_text(":func:`~agents.train.train` reads ``n_timesteps`` of :data:`ENV_IDS`, **once**.") == \
+        "train reads n_timesteps of ENV_IDS, once."
+    assert _plain_text(":class:`vsenvs.camera.PinholeCamera` and `K`; (s - s*)") == \
+        "vsenvs.camera.PinholeCamera and K; (s - s*)"
+    assert _plain_text("a line cut inside ``a literal .") == "a line cut inside a literal ."
+
+
+def test_list_prints_plain_text(capsys):
+    """The real docstrings of every registered environment and baseline (some hold literals, roles and bold): no
+    markup reaches the terminal, and the words stay."""
+    import re
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "`" not in out and "**" not in out
+    assert not re.search(r":[a-z]+:\S", out)
+    assert "Reach the visual goal of IBVSReach and finish" in out  # **and** rendered as its word
+    assert "(go_to_goal)" in out  # :func:`go_to_goal`
+
+
 def test_record_writes_a_gif_with_both_views(tmp_path, capsys):
     out = tmp_path / "ep.gif"
     assert main(["record", "--env", "vsenvs/IBVSReach-v0", "--policy", "ibvs:interaction=mean", "--seed", "0",
