@@ -27,7 +27,6 @@ An environment has a task when its ``desired_features`` are not empty; otherwise
 from __future__ import annotations
 
 import math
-import platform
 import shlex
 import sys
 import time
@@ -39,6 +38,7 @@ import numpy as np
 
 from agents.envs import check_env_id, make_env
 from agents.policies import EvalPolicy, PolicySpec, load_policy, parse_policy_spec
+from agents.provenance import provenance, versions
 
 __all__ = [
     "METRICS",
@@ -234,25 +234,6 @@ def representative_episode(returns: Sequence[float]) -> int:
     return int(order[(len(order) - 1) // 2])
 
 
-def versions() -> dict[str, str]:
-    """Versions of Python and of the packages a result depends on."""
-    out = {"python": platform.python_version()}
-    for name in ("vsenvs", "numpy", "gymnasium", "stable_baselines3", "torch", "pybullet"):
-        try:
-            module = __import__(name)
-            out[name] = str(getattr(module, "__version__", "unknown"))
-        except ImportError:
-            continue
-    if "pybullet" in out and out["pybullet"] == "unknown":
-        try:
-            from importlib.metadata import version
-
-            out["pybullet"] = version("pybullet")
-        except Exception:  # noqa: BLE001 - metadata may be missing in odd installs
-            pass
-    return out
-
-
 def prepare_policies(env: Any, policies: Sequence[str | PolicySpec],
                      labels: Sequence[str | None] | None = None) -> list[EvalPolicy]:
     """Parse and build every policy on ``env`` (ValueError on the first problem, before any episode runs).
@@ -380,7 +361,7 @@ def evaluate(env_id: str, policies: Sequence[str | PolicySpec], episodes: int = 
         "has_task": bool(has_task),
         "max_episode_steps": getattr(getattr(env, "spec", None), "max_episode_steps", None),
         "image_bounds": list(camera.normalized_bounds()) if camera is not None else None,
-        "versions": versions(),
+        **provenance(),
         "command": command if command is not None else shlex.join(sys.argv),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "wall_time_s": round(time.time() - started, 3),

@@ -195,6 +195,8 @@ def _meta_lines(results: Mapping[str, Any]) -> list[tuple[str, str]]:
         ("tolerances", f"estimation {meta.get('estimation_tolerance')}, task {meta.get('task_tolerance')}"),
         ("command", str(meta.get("command", ""))),
         ("versions", ", ".join(f"{k} {v}" for k, v in (meta.get("versions") or {}).items())),
+        ("CPU", f"{meta['cpu']['model']} ({meta['cpu']['machine']}, flags sha256 {meta['cpu']['flags_sha256']})"
+         if meta.get("cpu") else "-"),
         ("created", str(meta.get("created", ""))),
     ]
     if "training" in meta:

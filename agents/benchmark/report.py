@@ -233,6 +233,19 @@ def _curve_text(meta: Mapping[str, Any]) -> str:
             f"{meta['eval_seeds'][0] + meta['curve_episodes'] - 1})")
 
 
+def _machine_lines(meta: Mapping[str, Any]) -> list[str]:
+    """The report's lines on the machine that aggregated the run (its CPU, the library versions); each trial's own
+    results.json records the node it ran on."""
+    lines = []
+    if meta.get("cpu"):
+        cpu = meta["cpu"]
+        lines.append(f"- **CPU**: {cpu['model']} ({cpu['machine']}, {len(cpu['flags'])} flags, sha256 "
+                     f"{cpu['flags_sha256']})")
+    if meta.get("versions"):
+        lines.append(f"- **versions**: {', '.join(f'{k} {v}' for k, v in meta['versions'].items())}")
+    return lines
+
+
 def render_benchmark_markdown(results: Mapping[str, Any], out: Path, figures: Sequence[str]) -> str:
     """The Markdown report of a benchmark."""
     from agents.report import _md_table
@@ -244,7 +257,8 @@ def render_benchmark_markdown(results: Mapping[str, Any], out: Path, figures: Se
              f"- **evaluation**: {meta['episodes']} episodes, reset seeds {meta['eval_seeds'][0]} .. "
              f"{meta['eval_seeds'][-1]}", f"- **evaluation curves**: {_curve_text(meta)}",
              f"- **env kwargs**: `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
-             f"- **created**: {meta['created']}", "", "## Suite", "", _md_table(*_suite_table(results)), "", _NOTES, ""]
+             f"- **created**: {meta['created']}", *_machine_lines(meta), "", "## Suite", "",
+             _md_table(*_suite_table(results)), "", _NOTES, ""]
     if results["suite"]:
         parts += ["### Over the suite", "", _md_table(
             ["algo", "environments", "IQM score [95 % CI]", "P(> best)"],

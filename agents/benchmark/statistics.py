@@ -85,6 +85,8 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
     from rliable import library as rly
     from rliable import metrics
 
+    from agents.provenance import provenance
+
     baselines_out: dict[str, Any] = {}
     norm: dict[str, tuple[float, float, str | None]] = {}
     for env_id in plan.env_ids:
@@ -156,6 +158,6 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
             "curve_points": plan.curve_points, "curve_episodes": plan.curve_episodes,
             "env_kwargs": plan.env_kwargs, "hyperparams": plan.hyperparams, "workers": plan.workers,
             "address": plan.address, "bootstrap_reps": BOOTSTRAP_REPS,
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **provenance()}
     return {"schema": BENCHMARK_SCHEMA, "metadata": meta, "trials": trials, "aggregates": aggregates,
             "suite": suite, "baselines": baselines_out, "performance_profile": profile}

@@ -12,6 +12,7 @@ import pytest
 
 from agents.cli import main as cli_main
 from agents.evaluate import METRICS, evaluate
+from agents.provenance import provenance
 from agents.report import REPORT_FILES, load_results
 
 FREE = ["--env-kwargs", "robot=free"]
@@ -48,6 +49,7 @@ def test_bench_writes_every_file_with_its_fields(tmp_path):
     assert meta["seeds"] == [5, 6] and meta["has_task"] is False
     assert meta["command"].startswith("vsenvs bench --env vsenvs/PointDepth-v0")
     assert {"python", "numpy", "gymnasium", "stable_baselines3", "torch"} <= set(meta["versions"])
+    assert {"cpu": meta["cpu"], "versions": meta["versions"]} == provenance()  # tests/agents/test_provenance.py
     for row in results["episodes"]:
         assert set(row["metrics"]) == {m.key for m in METRICS}
         assert math.isnan(row["metrics"]["task_time"])  # estimation-only env

@@ -202,6 +202,19 @@ def test_statistics_equal_rliable_on_the_trials_scores(serial_tiny):
             assert (folder / name).exists(), name
 
 
+def test_results_record_the_machine_and_the_library_versions(serial_tiny):
+    """results.json's metadata: the CPU and the versions (agents.provenance, the fields of every trial's own report
+    too), listed in the report."""
+    from agents.provenance import provenance
+
+    meta = _results(serial_tiny)["metadata"]
+    assert {"cpu": meta["cpu"], "versions": meta["versions"]} == provenance()
+    trial = _results(serial_tiny / _results(serial_tiny)["trials"][0]["folder"] / "report")["metadata"]
+    assert trial["cpu"] == meta["cpu"] and trial["versions"] == meta["versions"]
+    md = (serial_tiny / "report.md").read_text()
+    assert f"sha256 {meta['cpu']['flags_sha256']}" in md and f"torch {meta['versions']['torch']}" in md
+
+
 def test_eval_curve_points_and_last_point_is_the_final_evaluation(serial_tiny):
     """Every trial has an evaluation curve: step 0 (the untrained policy), the first 4 of the 5 checkpoints (every
     256 // 5 = 51 -> 50 steps with 2 envs) and the final model at the trained steps; its last point is the final
