@@ -50,7 +50,16 @@ from agents.benchmark.report import (
     write_benchmark_report,
 )
 from agents.benchmark.run import main, run_benchmark
-from agents.benchmark.statistics import BOOTSTRAP_REPS, _iqm_interval, aggregate, normalized_score
+from agents.benchmark.statistics import (
+    BOOTSTRAP_REPS,
+    RETURN_MARGIN,
+    _iqm_interval,
+    aggregate,
+    normalized_score,
+    return_score_rule,
+    success_score,
+    with_success_scores,
+)
 
 __all__ = [
     "suite_table",
@@ -72,6 +81,10 @@ __all__ = [
     "run_tasks",
     "curve_checkpoints",
     "normalized_score",
+    "RETURN_MARGIN",
+    "return_score_rule",
+    "success_score",
+    "with_success_scores",
     "aggregate",
     "render_benchmark_markdown",
     "render_benchmark_html",

@@ -19,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from agents.benchmark.statistics import RETURN_MARGIN, with_success_scores
 from agents.envs import env_slug
 
-__all__ = ["suite_table", "render_benchmark_markdown", "render_benchmark_html", "write_benchmark_report",
-           "REPORT_FILES"]
+__all__ = ["suite_table", "score_notes", "NOT_DEFINED", "render_benchmark_markdown", "render_benchmark_html",
+           "write_benchmark_report", "REPORT_FILES"]
 
 
 def _f(x: Any, digits: int = 3) -> str:
@@ -44,46 +45,105 @@ def _best_cells(baselines: Mapping[str, Any], digits: int) -> list[str]:
             _f(baselines["policies"][best]["mean_return"], digits), _pct(baselines["policies"][best]["success_rate"])]
 
 
+#: The marker of a score that is not defined (the reason is in the notes under the table).
+NOT_DEFINED = "n/d"
+
+
+def _scored(results: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``results`` with the success-based score and the score rules (results.json written before them: computed
+    from what it holds, :func:`agents.benchmark.statistics.with_success_scores`)."""
+    if all("scores" in b for b in results["baselines"].values()) and all(
+            "success_iqm" in a for a in results["aggregates"]) and all("success_score" in t for t in results["trials"]):
+        return results
+    return with_success_scores(results)
+
+
+def _interval(point: Any, ci: Any) -> str:
+    if point is None or ci is None:
+        return NOT_DEFINED
+    return f"{_f(point, 2)} [{_f(ci[0], 2)}, {_f(ci[1], 2)}]"
+
+
+def _score_cells(e: Mapping[str, Any], scores: Mapping[str, Any]) -> list[str]:
+    """The return score [CI] and P(> best), then the success score [CI] and its P(> best), of an aggregate."""
+    ret = [_interval(e["iqm"], e["ci"]), _f(e["prob_improvement"], 2)] if scores["return"]["defined"] \
+        else [NOT_DEFINED, NOT_DEFINED]
+    suc = [_interval(e["success_iqm"], e["success_ci"]),
+           _f(e["success_prob_improvement"], 2) if e["success_iqm"] is not None else NOT_DEFINED]
+    return ret + suc
+
+
 def _suite_table(results: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
+    results = _scored(results)
     algos = results["metadata"]["algos"]
-    header = ["environment", "best baseline", "its return", "its success"]
+    header = ["environment", "best baseline", "its return", "its success", "ranked by"]
     for a in algos:
-        header += [f"{a}: IQM score [95 % CI]", f"{a}: success", f"{a}: P(> best)"]
+        header += [f"{a}: return score [95 % CI]", f"{a}: P(> best)", f"{a}: success",
+                   f"{a}: success score [95 % CI]", f"{a}: P(> best success)"]
     rows = []
     agg = {(a["env_id"], a["algo"]): a for a in results["aggregates"]}
     for env_id in results["metadata"]["envs"]:
-        row = [env_slug(env_id), *_best_cells(results["baselines"][env_id], 2)]
+        scores = results["baselines"][env_id]["scores"]
+        row = [env_slug(env_id), *_best_cells(results["baselines"][env_id], 2), scores["ranked_by"] or "-"]
         for a in algos:
             e = agg.get((env_id, a))
             if e is None:
-                row += ["", "", ""]
+                row += ["", "", "", "", ""]
                 continue
-            row += [f"{_f(e['iqm'], 2)} [{_f(e['ci'][0], 2)}, {_f(e['ci'][1], 2)}] (n={e['n_seeds']})",
-                    _pct(e["success_rate"]), _f(e["prob_improvement"], 2)]
+            ret_ci, ret_p, suc_ci, suc_p = _score_cells(e, scores)
+            row += [f"{ret_ci} (n={e['n_seeds']})", ret_p, _pct(e["success_rate"]), suc_ci, suc_p]
         rows.append(row)
     return header, rows
 
 
+def score_notes(results: Mapping[str, Any]) -> list[str]:
+    """One line per environment whose return score or success score is not defined, with the reason and the
+    score that ranks it (:func:`agents.benchmark.statistics.env_scores`)."""
+    results = _scored(results)
+    notes = []
+    for env_id in results["metadata"]["envs"]:
+        scores = results["baselines"][env_id]["scores"]
+        missing = [f"{kind} score {NOT_DEFINED} ({scores[kind]['reason']})" for kind in ("return", "success")
+                   if not scores[kind]["defined"]]
+        if missing:
+            ranked = f"ranked by the {scores['ranked_by']} score" if scores["ranked_by"] else "not ranked"
+            notes.append(f"{env_slug(env_id)}: {'; '.join(missing)}; {ranked}.")
+    return notes
+
+
 def suite_table(results: Mapping[str, Any]) -> str:
     """The suite table in long form, one row per environment and algorithm (the README's table): the best
-    baseline with its mean return and success rate, then the algorithm's mean return over its seeds, IQM normalised
-    score [95 % CI], success rate and probability of improvement over that baseline. Markdown."""
+    baseline with its mean return and success rate, then the algorithm's mean return over its seeds, the IQM of
+    its return-normalised score [95 % CI] and the probability of improvement over that baseline, its success rate,
+    the IQM of its success-based score [95 % CI] and the probability of improvement on it, and which score ranks
+    the environment; then a line per environment with a score that is not defined, saying why. Markdown."""
     from agents.report import _md_table
 
+    results = _scored(results)
     agg = {(a["env_id"], a["algo"]): a for a in results["aggregates"]}
     rows = []
     for env_id in results["metadata"]["envs"]:
         base = _best_cells(results["baselines"][env_id], 1)
+        scores = results["baselines"][env_id]["scores"]
         for algo in results["metadata"]["algos"]:
             e = agg.get((env_id, algo))
             if e is None:
                 continue
-            rows.append([env_slug(env_id), *base, f"{algo} (n={e['n_seeds']})", _f(e["mean_return"], 1),
-                         f"{_f(e['iqm'], 2)} [{_f(e['ci'][0], 2)}, {_f(e['ci'][1], 2)}]", _pct(e["success_rate"]),
-                         _f(e["prob_improvement"], 2)])
+            ret_ci, ret_p, suc_ci, suc_p = _score_cells(e, scores)
+            rows.append([env_slug(env_id), *base, f"{algo} (n={e['n_seeds']})", _f(e["mean_return"], 1), ret_ci,
+                         ret_p, _pct(e["success_rate"]), suc_ci, suc_p, scores["ranked_by"] or "-"])
     header = ["environment", "best baseline", "its return", "its success", "algorithm (seeds)", "return",
-              "IQM score [95 % CI]", "success", "P(> best)"]
-    return _md_table(header, rows)
+              "return score [95 % CI]", "P(> best)", "success", "success score [95 % CI]", "P(> best success)",
+              "ranked by"]
+    notes = score_notes(results)
+    return _md_table(header, rows) + ("\n\n" + "\n".join(f"- {n}" for n in notes) if notes else "")
+
+
+def _ranking_rows(results: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
+    results = _scored(results)
+    rows = [[env_slug(e), results["baselines"][e]["scores"]["ranked_by"] or "-",
+             results["baselines"][e]["scores"]["ranked_by_reason"]] for e in results["metadata"]["envs"]]
+    return ["environment", "ranked by", "why"], rows
 
 
 def _env_results(results: Mapping[str, Any], out: Path, env_id: str) -> dict[str, Any] | None:
@@ -182,12 +242,19 @@ _NOTES = (
     "seeds; 0 = random, 1 = the best analytic baseline (the highest mean return among the baselines that are neither "
     "random nor oracles), > 1 = better than it. IQM: interquartile mean over the seeds with a 95 % stratified-"
     "bootstrap confidence interval (rliable); P(> best): probability of improvement over the best baseline. "
-    "Success: the fraction of evaluation episodes that succeeded, over every seed. Learning curves: evaluation "
-    "return vs training steps; at each point (the untrained policy at step 0, the checkpoints, the final model) the "
-    "policy with its own VecNormalize statistics acts deterministically on the first curve-episodes shared seeds; "
-    "the line is the mean over the seeds of their mean return, the band spans the seeds' min to max; the best "
-    "baseline's (dashed) and random's (dotted) mean evaluation returns as horizontal lines. The training-episode "
-    "returns (stochastic policy, training seeds) are in results.json as learning_curve, not plotted."
+    "The return score is not defined (n/d) where the best analytic baseline's mean return does not exceed "
+    f"random's by more than {100 * RETURN_MARGIN:g} % of |R_random|: the span R_best - R_random would then be "
+    "noise. Success: the fraction of evaluation episodes that succeeded, over every seed. Success score of a trial: "
+    "its success rate divided by the best analytic baseline's (1 = as often as it; n/d where that baseline never "
+    "succeeds), IQM over the seeds with the same 95 % interval and probability of improvement. Each environment is "
+    "ranked by its return score where that is defined, else by its success score (the table 'Which score ranks "
+    "each environment' says why). The suite's IQM of the return score is over the environments where it is "
+    "defined. Learning curves: evaluation return vs training steps; at each point (the untrained policy at step 0, "
+    "the checkpoints, the final model) the policy with its own VecNormalize statistics acts deterministically on "
+    "the first curve-episodes shared seeds; the line is the mean over the seeds of their mean return, the band "
+    "spans the seeds' min to max; the best baseline's (dashed) and random's (dotted) mean evaluation returns as "
+    "horizontal lines. The training-episode returns (stochastic policy, training seeds) are in results.json as "
+    "learning_curve, not plotted."
 )
 
 
@@ -205,22 +272,25 @@ def _sections(results: Mapping[str, Any], out: Path) -> list[tuple[str, list[str
 
 
 def _trial_rows(results: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
-    header = ["environment", "algo", "seed", "steps", "mean return", "normalised score", "success", "node",
-              "wall time (s)"]
+    results = _scored(results)
+    header = ["environment", "algo", "seed", "steps", "mean return", "normalised score", "success", "success score",
+              "node", "wall time (s)"]
     rows = [[env_slug(t["env_id"]), t["algo"], str(t["seed"]), str(t["trained_timesteps"]), _f(t["mean_return"], 3),
-             _f(t["normalized_score"], 3), _pct(t["success_rate"]), str(t["node"].get("node_id", ""))[:12],
-             f"{t['wall_time_s']:.0f}"] for t in results["trials"]]
+             _f(t["normalized_score"], 3) if results["baselines"][t["env_id"]]["scores"]["return"]["defined"]
+             else NOT_DEFINED, _pct(t["success_rate"]),
+             _f(t["success_score"], 3) if t["success_score"] is not None else NOT_DEFINED,
+             str(t["node"].get("node_id", ""))[:12], f"{t['wall_time_s']:.0f}"] for t in results["trials"]]
     return header, rows
 
 
 def _baseline_rows(results: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     header = ["environment", "baseline", "mean return", "normalised score", "success"]
     rows = []
-    for env_id, b in results["baselines"].items():
+    for env_id, b in _scored(results)["baselines"].items():
         for label, v in b["policies"].items():
             name = label + (" (oracle)" if v["oracle"] else "") + (" **best**" if label == b["best"] else "")
-            rows.append([env_slug(env_id), name, _f(v["mean_return"], 3), _f(v["normalized_score"], 3),
-                         _pct(v["success_rate"])])
+            score = _f(v["normalized_score"], 3) if b["scores"]["return"]["defined"] else NOT_DEFINED
+            rows.append([env_slug(env_id), name, _f(v["mean_return"], 3), score, _pct(v["success_rate"])])
     return header, rows
 
 
@@ -248,6 +318,7 @@ def _machine_lines(meta: Mapping[str, Any]) -> list[str]:
 
 def render_benchmark_markdown(results: Mapping[str, Any], out: Path, figures: Sequence[str]) -> str:
     """The Markdown report of a benchmark."""
+    results = _scored(results)
     from agents.report import _md_table
 
     meta = results["metadata"]
@@ -258,10 +329,11 @@ def render_benchmark_markdown(results: Mapping[str, Any], out: Path, figures: Se
              f"{meta['eval_seeds'][-1]}", f"- **evaluation curves**: {_curve_text(meta)}",
              f"- **env kwargs**: `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
              f"- **created**: {meta['created']}", *_machine_lines(meta), "", "## Suite", "",
-             _md_table(*_suite_table(results)), "", _NOTES, ""]
+             _md_table(*_suite_table(results)), "", _NOTES, "", "### Which score ranks each environment", "",
+             _md_table(*_ranking_rows(results)), ""]
     if results["suite"]:
         parts += ["### Over the suite", "", _md_table(
-            ["algo", "environments", "IQM score [95 % CI]", "P(> best)"],
+            ["algo", "environments", "IQM return score [95 % CI]", "P(> best)"],
             [[s["algo"], str(len(s["envs"])), f"{_f(s['iqm'], 2)} [{_f(s['ci'][0], 2)}, {_f(s['ci'][1], 2)}]",
               _f(s["prob_improvement"], 2)] for s in results["suite"]]), ""]
     parts += ["## Baselines", "", _md_table(*_baseline_rows(results)), ""]
@@ -280,6 +352,7 @@ def render_benchmark_markdown(results: Mapping[str, Any], out: Path, figures: Se
 
 def render_benchmark_html(results: Mapping[str, Any], out: Path, figures: Mapping[str, bytes]) -> str:
     """The self-contained HTML report (figures embedded as base64 PNG)."""
+    results = _scored(results)
     import base64
     import html
 
@@ -294,6 +367,7 @@ def render_benchmark_html(results: Mapping[str, Any], out: Path, figures: Mappin
              f"{html.escape(_curve_text(meta))}</li>",
              f"<li><b>created</b>: {html.escape(meta['created'])}</li></ul>",
              "<h2>Suite</h2>", _html_table(*_suite_table(results)), f"<p>{html.escape(_NOTES)}</p>",
+             "<h3>Which score ranks each environment</h3>", _html_table(*_ranking_rows(results)),
              "<h2>Baselines</h2>", _html_table(*_baseline_rows(results))]
     for env_id, header, rows in _sections(results, out):
         parts += [f"<h2>{html.escape(env_id)}</h2>", _html_table(header, rows)]

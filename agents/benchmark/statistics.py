@@ -10,8 +10,17 @@ and when an environment has only oracles the best oracle is used and the report 
 algorithm: the interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence interval
 (:func:`rliable.library.get_interval_estimates`, ``reps`` resamples, ``numpy.random.RandomState(0)``) and the
 probability of improvement over the best baseline (:func:`rliable.metrics.probability_of_improvement`, the baseline a
-single deterministic run of score 1); over the suite: the same over every environment an algorithm ran on, and the
-performance profile (:func:`rliable.library.create_performance_profile`).
+single deterministic run of score 1); over the suite: the same over every environment an algorithm ran on where
+the return score is defined, and the performance profile (:func:`rliable.library.create_performance_profile`).
+
+A return score is only as meaningful as its span ``R_best - R_random``: :func:`return_score_rule` declares it not
+defined where the best law does not beat random by more than :data:`RETURN_MARGIN` (5 %) of ``|R_random|``; the
+numbers stay in results.json, the report prints "n/d" with the reason. Beside it, the **success score** of a trial
+is its success rate over the best law's (:func:`success_score`; not defined when the law never succeeds),
+aggregated over the seeds exactly as the return score (IQM, stratified-bootstrap 95 % interval, probability of
+improvement over a run of score 1). Each environment is ranked by its return score where that is defined, else by
+its success score (:func:`env_scores`). :func:`with_success_scores` adds these fields to results.json's content,
+also to that of a run written before them (they are computed from the mean returns and success rates it holds).
 """
 
 from __future__ import annotations
@@ -26,7 +35,8 @@ import numpy as np
 from agents.benchmark.plan import BENCHMARK_SCHEMA, BenchmarkPlan
 from agents.envs import env_slug
 
-__all__ = ["BOOTSTRAP_REPS", "normalized_score", "aggregate"]
+__all__ = ["BOOTSTRAP_REPS", "RETURN_MARGIN", "normalized_score", "return_score_rule", "success_score", "env_scores",
+           "with_success_scores", "aggregate"]
 
 #: Bootstrap resamples of the confidence intervals.
 BOOTSTRAP_REPS = 2000
@@ -38,6 +48,101 @@ def normalized_score(mean_return: float, random_return: float, best_return: floa
     if not math.isfinite(span) or span < 1e-12:  # a best baseline below random would flip every score's sign
         return math.nan
     return float((mean_return - random_return) / span)
+
+
+#: The return score of an environment is defined only when its best law's mean return exceeds random's by more
+#: than this fraction of ``|R_random|`` (:func:`return_score_rule`).
+RETURN_MARGIN = 0.05
+
+
+def return_score_rule(random_return: float | None, best_return: float | None, best: str | None = None
+                      ) -> tuple[bool, str]:
+    """Whether an environment's return-normalised score is defined, and why (the report prints the reason).
+
+    Defined when ``R_best - R_random > max(RETURN_MARGIN * |R_random|, 1e-12)``: the best law beats random by more
+    than 5 % of random's return. Below that the span ``R_best - R_random`` is of the order of the episodes' noise,
+    and dividing by it turns any policy's return into an arbitrary number (a law level with random gave a score of
+    -273.5). The margin reads only the two mean returns, which every results.json holds.
+
+    Args:
+        random_return: ``R_random``, the ``random`` baseline's mean return (None or NaN: there is none).
+        best_return: ``R_best``, the best law's mean return (None or NaN: there is none).
+        best: the best law's label, for the reason.
+    """
+    law = f"the best law ({best})" if best else "the best law"
+    if random_return is None or not math.isfinite(random_return):
+        return False, "no random baseline to normalise with"
+    if best_return is None or not math.isfinite(best_return):
+        return False, "no analytic baseline to normalise with"
+    margin = RETURN_MARGIN * abs(random_return)
+    diff = best_return - random_return
+    if diff > max(margin, 1e-12):
+        return True, (f"{law} returns {best_return:.1f}, above random's {random_return:.1f} by {diff:.1f} > "
+                      f"{100 * RETURN_MARGIN:g} % of |R_random| = {margin:.1f}")
+    return False, (f"{law} returns {best_return:.1f} against random's {random_return:.1f}: {diff:.1f} above it, "
+                   f"not more than {100 * RETURN_MARGIN:g} % of |R_random| = {margin:.1f}")
+
+
+def success_score(success_rate: float, best_success_rate: float | None) -> float | None:
+    """A trial's success-based score: its success rate over the best law's (1 = as often as the law); None when
+    the law never succeeds (or has no success rate)."""
+    if best_success_rate is None or not math.isfinite(best_success_rate) or best_success_rate <= 0:
+        return None
+    return float(success_rate / best_success_rate)
+
+
+def env_scores(baselines: Mapping[str, Any]) -> dict[str, Any]:
+    """Which scores of an environment are defined and which one ranks it (``baselines``: an entry of
+    results.json's ``baselines``: ``best``, ``random``, ``policies``).
+
+    ``ranked_by``: ``"return"`` where the return score is defined (:func:`return_score_rule`), else ``"success"``
+    where the best law succeeds at all, else None; ``ranked_by_reason`` says why.
+    """
+    best, rand, policies = baselines.get("best"), baselines.get("random"), baselines["policies"]
+    r_best = policies[best]["mean_return"] if best else None
+    r_rand = policies[rand]["mean_return"] if rand else None
+    ret_defined, ret_reason = return_score_rule(r_rand, r_best, best)
+    s_best = policies[best]["success_rate"] if best else None
+    suc_defined = success_score(1.0, s_best) is not None
+    suc_reason = (f"the best law ({best}) succeeds in {100 * s_best:.0f} % of the episodes" if suc_defined
+                  else f"the best law ({best}) never succeeds" if best else "no analytic baseline")
+    if ret_defined:
+        ranked, why = "return", f"return score defined: {ret_reason}"
+    elif suc_defined:
+        ranked, why = "success", f"return score not defined ({ret_reason}); {suc_reason}"
+    else:
+        ranked, why = None, f"neither score is defined: {ret_reason}; {suc_reason}"
+    return {"return": {"defined": ret_defined, "reason": ret_reason},
+            "success": {"defined": suc_defined, "reason": suc_reason, "best_success_rate": s_best},
+            "ranked_by": ranked, "ranked_by_reason": why}
+
+
+def with_success_scores(results: Mapping[str, Any]) -> dict[str, Any]:
+    """``results`` (results.json's content, of this version or an earlier one) with the fields of the
+    success-based score added, computed from what it holds (the baselines' and the trials' success rates):
+    ``baselines[env]["scores"]`` (:func:`env_scores`), each trial's ``success_score`` (:func:`success_score`) and
+    each aggregate's ``success_iqm``, ``success_ci`` (rliable's IQM over the seeds and its 95 % stratified-bootstrap
+    interval, as for the return score) and ``success_prob_improvement`` (over the best law, a run of score 1);
+    None where the score is not defined. The other fields are returned as they are."""
+    from rliable import metrics
+
+    baselines = {e: {**b, "scores": env_scores(b)} for e, b in results["baselines"].items()}
+    trials = []
+    for t in results["trials"]:
+        best_rate = baselines[t["env_id"]]["scores"]["success"]["best_success_rate"]
+        trials.append({**t, "success_score": success_score(t["success_rate"], best_rate)})
+    aggregates = []
+    for a in results["aggregates"]:
+        rows = sorted((t for t in trials if t["env_id"] == a["env_id"] and t["algo"] == a["algo"]),
+                      key=lambda t: t["seed"])
+        entry = {**a, "success_iqm": None, "success_ci": None, "success_prob_improvement": None,
+                 "ranked_by": baselines[a["env_id"]]["scores"]["ranked_by"]}
+        if rows and all(t["success_score"] is not None for t in rows):
+            scores = np.asarray([[t["success_score"]] for t in rows], dtype=np.float64)
+            entry["success_iqm"], entry["success_ci"] = _iqm_interval(scores)
+            entry["success_prob_improvement"] = float(metrics.probability_of_improvement(scores, np.ones((1, 1))))
+        aggregates.append(entry)
+    return {**results, "trials": trials, "aggregates": aggregates, "baselines": baselines}
 
 
 def _iqm_interval(scores: np.ndarray, reps: int = BOOTSTRAP_REPS) -> tuple[float, list[float]]:
@@ -89,12 +194,14 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
 
     baselines_out: dict[str, Any] = {}
     norm: dict[str, tuple[float, float, str | None]] = {}
+    defined: dict[str, bool] = {}
     for env_id in plan.env_ids:
         b = markers[f"baselines/{env_slug(env_id)}"]["baselines"]
         best, random_label, best_is_oracle = _best_baseline(b)
         r_rand = b[random_label]["mean_return"] if random_label else math.nan
         r_best = b[best]["mean_return"] if best else math.nan
         norm[env_id] = (r_rand, r_best, best)
+        defined[env_id] = return_score_rule(r_rand, r_best, best)[0]
         baselines_out[env_id] = {
             "best": best, "best_is_oracle": best_is_oracle, "random": random_label,
             "policies": {k: {"mean_return": v["mean_return"], "success_rate": v["success_rate"], "oracle": v["oracle"],
@@ -128,7 +235,8 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
             if np.all(np.isfinite(scores)):
                 entry["iqm"], entry["ci"] = _iqm_interval(scores)
                 entry["prob_improvement"] = float(metrics.probability_of_improvement(scores, np.ones((1, 1))))
-                matrices.setdefault(algo, {})[env_id] = scores[:, 0]
+                if defined[env_id]:  # the suite's return score: over the environments where it is defined
+                    matrices.setdefault(algo, {})[env_id] = scores[:, 0]
             else:
                 entry["iqm"], entry["ci"], entry["prob_improvement"] = math.nan, [math.nan, math.nan], math.nan
             aggregates.append(entry)
@@ -159,5 +267,6 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
             "env_kwargs": plan.env_kwargs, "hyperparams": plan.hyperparams, "workers": plan.workers,
             "address": plan.address, "bootstrap_reps": BOOTSTRAP_REPS,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **provenance()}
-    return {"schema": BENCHMARK_SCHEMA, "metadata": meta, "trials": trials, "aggregates": aggregates,
-            "suite": suite, "baselines": baselines_out, "performance_profile": profile}
+    return with_success_scores({"schema": BENCHMARK_SCHEMA, "metadata": meta, "trials": trials,
+                                "aggregates": aggregates, "suite": suite, "baselines": baselines_out,
+                                "performance_profile": profile})

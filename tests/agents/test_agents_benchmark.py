@@ -424,3 +424,55 @@ def test_bootstrap_intervals_are_reproducible_over_several_environments() -> Non
     assert first == second
     assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
     assert first[1][0] < first[0] < first[1][1]
+
+
+def test_return_score_rule_and_success_score_by_hand() -> None:
+    """The return score is defined only above random by more than 5 % of |R_random|; the success score is the
+    success rate over the best law's, undefined when the law never succeeds."""
+    from agents.benchmark.statistics import return_score_rule, success_score
+
+    assert return_score_rule(-421.58, -420.56)[0] is False  # PhotometricServo's committed means
+    assert return_score_rule(-45.5, -6.0)[0] is True
+    assert return_score_rule(-100.0, -95.0)[0] is False and return_score_rule(-100.0, -94.9)[0] is True
+    assert return_score_rule(-100.0, -120.0)[0] is False  # a law below random
+    assert return_score_rule(0.0, 1e-13)[0] is False and return_score_rule(0.0, 0.5)[0] is True
+    assert return_score_rule(None, -1.0) == (False, "no random baseline to normalise with")
+    assert success_score(0.45, 0.6) == 0.75 and success_score(0.0, 0.6) == 0.0 and success_score(0.3, 0.3) == 1.0
+    assert success_score(0.5, 0.0) is None and success_score(0.5, None) is None
+
+
+def _marker(mean_return: float, success_rate: float) -> dict:
+    return {"trained_timesteps": 64, "mean_return": mean_return, "returns": [mean_return], "success_rate": success_rate,
+            "metric_means": {}, "eval_curve": {"steps": [], "returns": []},
+            "learning_curve": {"steps": [], "returns": []}, "node": {"node_id": "local"}, "wall_time_s": 1.0}
+
+
+def test_aggregate_success_score_and_a_degenerate_return_score(tmp_path) -> None:
+    """Two environments by hand: in A the law beats random (return-ranked), in B it is level with random (return
+    score n/d, success-ranked, left out of the suite's return IQM). Success scores: A: 0.3 / 0.6, 0.6 / 0.6,
+    0.9 / 0.6 = 0.5, 1.0, 1.5, whose IQM over 3 seeds (nothing trimmed) is their mean 1.0."""
+    from agents.benchmark import BenchmarkPlan, Trial, aggregate
+    from agents.benchmark.statistics import _iqm_interval
+
+    envs = ("vsenvs/A-v0", "vsenvs/B-v0")
+    trials = [Trial(env_id=e, algo="ppo", seed=s, timesteps=64) for e in envs for s in (0, 1, 2)]
+    plan = BenchmarkPlan(out=tmp_path, trials=trials, baselines={e: ["law", "random"] for e in envs}, episodes=1,
+                         eval_seed=1000, env_kwargs={}, hyperparams={}, workers=1, address=None, resume=False,
+                         command="test", curve_points=0, curve_episodes=1)
+    markers = {t.folder: _marker(-10.0 - t.seed, 0.3 * (t.seed + 1)) for t in trials}
+    markers["baselines/A-v0"] = {"baselines": {
+        "law": {"mean_return": -5.0, "success_rate": 0.6, "oracle": False, "name": "law"},
+        "random": {"mean_return": -50.0, "success_rate": 0.0, "oracle": False, "name": "random"}}}
+    markers["baselines/B-v0"] = {"baselines": {
+        "law": {"mean_return": -49.0, "success_rate": 0.6, "oracle": False, "name": "law"},
+        "random": {"mean_return": -50.0, "success_rate": 0.0, "oracle": False, "name": "random"}}}
+    results = aggregate(plan, markers)
+    a, b = (results["baselines"][e]["scores"] for e in envs)
+    assert (a["ranked_by"], b["ranked_by"]) == ("return", "success")
+    assert a["return"]["defined"] and not b["return"]["defined"] and "-49.0" in b["return"]["reason"]
+    assert [t["success_score"] for t in results["trials"][:3]] == pytest.approx([0.5, 1.0, 1.5], abs=1e-15)
+    agg_a = results["aggregates"][0]
+    assert agg_a["success_iqm"] == pytest.approx(1.0, abs=1e-12)
+    assert (agg_a["success_iqm"], agg_a["success_ci"]) == _iqm_interval(np.array([[0.5], [1.0], [1.5]]) * 0.6 / 0.6)
+    assert math.isfinite(results["aggregates"][1]["iqm"])  # the number is kept in results.json ...
+    assert results["suite"][0]["envs"] == ["vsenvs/A-v0"]  # ... but not aggregated over the suite

@@ -25,6 +25,14 @@ def results() -> dict:
     return json.loads(RESULTS.read_text(encoding="utf-8"))
 
 
+@pytest.fixture(scope="module")
+def scored(results) -> dict:
+    """The committed results with the success-based score (computed from what the file holds, as the tool does)."""
+    from agents.benchmark.statistics import with_success_scores
+
+    return with_success_scores(results)
+
+
 def test_the_run_is_the_default_suite(results):
     meta = results["metadata"]
     suite = yaml.safe_load((ROOT / "benchmarks" / "suite.yml").read_text(encoding="utf-8"))
@@ -88,11 +96,50 @@ def test_scores_and_intervals_are_rliables_on_the_trials(results):
     assert [s["algo"] for s in results["suite"]][0] == "ppo" and len(results["suite"][0]["envs"]) == 11
 
 
-def test_readme_holds_the_table_of_the_committed_run(results):
+def test_readme_holds_the_table_of_the_committed_run(results, scored):
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert suite_table(results) in readme, "README's suite table differs: python tools/suite_table.py"
+    assert suite_table(scored) in readme, "README's suite table differs: python tools/suite_table.py"
     ppo = results["suite"][0]
     assert (f"Over the 11 environments PPO's IQM score is {ppo['iqm']:.2f} [{ppo['ci'][0]:.2f}, "
             f"{ppo['ci'][1]:.2f}]") in readme
     assert f"{results['metadata']['wall_time_s'] / 60:.1f} min" in readme  # the run's wall time
     assert "vsenvs benchmark --config benchmarks/suite.yml --workers 2 --out runs/suite" in readme
+
+
+def test_photometric_servo_return_score_is_not_defined_with_its_reason(scored):
+    """PhotometricServo's best law returns -420.6 against random's -421.6: its return score prints n/d (not -273.5),
+    the note under the table and the report's ranking table give the reason, and the success score ranks it."""
+    from agents.benchmark import render_benchmark_markdown
+
+    table = suite_table(scored)
+    row = next(line for line in table.splitlines() if line.startswith("| PhotometricServo-v0 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[6] == "n/d" and cells[7] == "n/d" and cells[-1] == "success"
+    assert "-273" not in row
+    note = next(line for line in table.splitlines() if line.startswith("- PhotometricServo-v0:"))
+    assert "returns -420.6 against random's -421.6" in note and "5 % of |R_random| = 21.1" in note
+    others = [line for line in table.splitlines() if line.startswith("| ") and "PhotometricServo" not in line][1:]
+    assert others and all(line.rstrip(" |").endswith("return") for line in others)
+    md = render_benchmark_markdown(scored, ROOT / "no-benchmark-folder", [])
+    ranking = md.split("### Which score ranks each environment", 1)[1]
+    line = next(x for x in ranking.splitlines() if x.startswith("| PhotometricServo-v0 |"))
+    assert "| success |" in line and "return score not defined" in line and "-421.6" in line
+
+
+def test_success_score_iqm_is_rliables_on_the_trials(results, scored):
+    """The success score of each trial is its success rate over the best law's, and the aggregate's IQM, interval
+    and probability of improvement are rliable's on that (seeds, 1) array."""
+    from rliable import metrics
+
+    for agg in scored["aggregates"]:
+        b = results["baselines"][agg["env_id"]]
+        law = b["policies"][b["best"]]["success_rate"]
+        trials = sorted((t for t in results["trials"] if t["env_id"] == agg["env_id"] and t["algo"] == agg["algo"]),
+                        key=lambda t: t["seed"])
+        assert law > 0  # every best law of the committed run succeeds at least once
+        scores = np.array([[t["success_rate"] / law] for t in trials])
+        iqm, ci = _rliable_iqm(scores)
+        assert agg["success_iqm"] == iqm and agg["success_ci"] == ci
+        assert agg["success_prob_improvement"] == float(metrics.probability_of_improvement(scores, np.ones((1, 1))))
+    added = {"success_iqm", "success_ci", "success_prob_improvement", "ranked_by"}
+    assert [{k: v for k, v in a.items() if k not in added} for a in scored["aggregates"]] == results["aggregates"]
