@@ -223,7 +223,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     ``pixel_noise=1.0`` (px), ``max_range=5.0`` (m), ``robot_radius=0.4`` (m), ``goal_tolerance=0.3`` (m),
     ``dt=0.1``, ``max_linear_velocity=0.5``, ``max_angular_velocity=1.0``, ``measurement="projection"`` (``"image"``
     is not implemented for this environment and raises), ``control_mode="kinematic"`` (the only one), and the common
-    ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``.
+    ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``, ``renderer``.
 
     ``info`` holds, besides the common keys, ``estimate`` and ``true_value`` (3 + 2N,) in the state order
     ``(x, y, theta, m_1x, m_1y, ..., m_Nx, m_Ny)`` (world frame; m, rad), ``estimate_covariance``
@@ -261,7 +261,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                  camera: PinholeCamera | dict | None = None, max_linear_velocity: float = 0.5,
                  max_angular_velocity: float = 1.0, reward_weights: dict[str, float] | None = None,
                  render_mode: str | None = None, image_size: tuple[int, int] = (84, 84),
-                 control_mode: str = "kinematic") -> None:
+                 control_mode: str = "kinematic", renderer: str = "pybullet") -> None:
         super().__init__()
         self.robot_name = check_choice("robot", robot, ROBOTS)
         self.control_mode = check_choice("control_mode", control_mode, CONTROL_MODES)
@@ -295,7 +295,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
         self.reward_weights = weights
 
-        self.sim = Simulation()
+        self.sim = Simulation(renderer=renderer)
         self.robot = DiffDriveRobot(self.sim, odometry_noise=self.odometry_noise)
         eMc = self.robot.eMc
         self._eRc = eMc[:3, :3].copy()

@@ -269,6 +269,11 @@ class SimulationLifecycle:
 class VisualServoEnv(SimulationLifecycle, gym.Env):
     """Base class of every vsenvs environment (see the module docstring for the step order).
 
+    ``renderer`` chooses the eye-in-hand renderer of the ``rgb`` observations, of ``measurement="image"`` and of
+    ``render()`` (:data:`vsenvs.sim.RENDERERS`): ``"pybullet"`` (TinyRenderer, the default of every v0 id) or
+    ``"raycast"`` (the compiled ray caster of :mod:`vsenvs.sim.raycast`, which draws the same scene exactly; see
+    docs/renderer.md).
+
     Subclasses set the class attributes below and implement the hooks ``_feature_bounds``, ``_spawn``,
     ``_measure``, ``_reset_observer``, ``_estimation``, ``_feature_vector`` and, where they differ from the
     defaults, ``_update_observer``, ``_advance``, ``_task``, ``_extra_info`` and ``_success_now``.
@@ -319,6 +324,7 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         render_mode: str | None = None,
         image_size: tuple[int, int] = (84, 84),
         control_mode: str = "kinematic",
+        renderer: str = "pybullet",
     ) -> None:
         super().__init__()
         self.robot_name = check_choice("robot", robot, self.robots)
@@ -361,7 +367,7 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         self._base_rules = (cls._reward_terms is VisualServoEnv._reward_terms
                             and cls._success_now is VisualServoEnv._success_now)
 
-        self.sim = Simulation()
+        self.sim = Simulation(renderer=renderer)
         self.robot = self._make_robot()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
         low, high = self._feature_bounds()

@@ -2,7 +2,9 @@
 
 * :class:`Simulation`: one physics client (robot) and one render-only client (targets), bodies by name, targets
   (points, sphere, cylinder, planar plate with polygon and discs, textured plane, textured box), eye-in-hand
-  rendering (RGB, or luminance and depth under flat lighting) and external rendering.
+  rendering (RGB, or luminance and depth under flat lighting) by TinyRenderer or by the compiled ray caster of
+  :mod:`vsenvs.sim.raycast` (``renderer=``, :data:`RENDERERS`; :func:`render_batch` for many simulations in one
+  call), and external rendering.
 * :mod:`vsenvs.sim.textures`: procedural textures and the textured-target records with their analytic images.
 * :func:`make_robot`: :class:`PandaRobot` (Franka Panda, camera on the hand, twist -> joint velocities by damped
   least squares within joint and velocity limits) or :class:`FreeCamera` (exact SE(3) integration).
@@ -43,11 +45,13 @@ from vsenvs.sim.robots import (
 )
 from vsenvs.sim.simulation import (
     LUMA_WEIGHTS,
+    RENDERERS,
     Simulation,
     look_at,
     matrix_to_quaternion,
     open_clients,
     quaternion_to_matrix,
+    render_batch,
 )
 from vsenvs.sim.targets import CylinderTarget, PlaneTarget, PointsTarget, SphereTarget, Target
 from vsenvs.sim.textures import TexturedBoxTarget, TexturedPlaneTarget, TexturedRect, procedural_texture
@@ -99,4 +103,6 @@ __all__ = [
     "TexturedRect",
     "procedural_texture",
     "LUMA_WEIGHTS",
+    "RENDERERS",
+    "render_batch",
 ]

@@ -31,10 +31,11 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from vsenvs._checks import as_array, check_nonnegative, check_positive
+from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.camera import PinholeCamera, _gl_view
 from vsenvs.geometry import check_pose
 from vsenvs.sim.meshes import cylinder_mesh, cylinder_segments, sphere_mesh
+from vsenvs.sim.raycast import PackedScene, concat_scenes, pack_scene, render_scenes
 from vsenvs.sim.targets import (
     CylinderTarget,
     PlaneTarget,
@@ -53,7 +54,16 @@ from vsenvs.sim.textures import (
 )
 
 __all__ = ["Simulation", "look_at", "quaternion_to_matrix", "matrix_to_quaternion", "open_clients",
-           "LUMA_WEIGHTS"]
+           "LUMA_WEIGHTS", "RENDERERS", "render_batch"]
+
+RENDERERS = ("pybullet", "raycast")
+"""The eye-in-hand renderers of :class:`Simulation`: ``"pybullet"`` (TinyRenderer, the reference) and ``"raycast"``
+(:mod:`vsenvs.sim.raycast`, the analytic surfaces ray-cast exactly, compiled and batched).
+
+The ray caster agrees with TinyRenderer (tests/sim/test_raycast.py): flat colours equal, silhouettes within the
+facets of TinyRenderer's meshes, textured surfaces equal at every pixel but texel-boundary ties, depth on planar
+surfaces within 1e-4 m. It draws the true surfaces where TinyRenderer draws meshes (its point markers and posts
+are PyBullet's coarse hulls, its spheres and cylinders the fine meshes of :mod:`vsenvs.sim.meshes`)."""
 
 #: PyBullet's number of client slots per process (``MAX_PHYSICS_CLIENTS`` of its C API).
 _MAX_CLIENTS = 1024
@@ -183,14 +193,19 @@ class Simulation:
             ``diffuse > 0`` the light comes from the camera (a headlight), shading curved surfaces.
         ground: add a visual-only grey ground (top face at z = -5 mm) to the physics client, seen only by
             :meth:`render_external`.
+        renderer: the eye-in-hand renderer of :meth:`render` and :meth:`render_luminance`, one of
+            :data:`RENDERERS`: ``"pybullet"`` (TinyRenderer) or ``"raycast"`` (compiled ray casting of the target
+            records, flat lighting only; the targets then never become PyBullet bodies unless
+            :meth:`render_external` is called).
 
     The object is a context manager; :meth:`close` is idempotent and also runs on garbage collection.
     """
 
     def __init__(self, timestep: float = 1.0 / 240.0, gravity: Sequence[float] = (0.0, 0.0, -9.81),
                  render_near: float = DEFAULT_RENDER_NEAR, render_far: float = DEFAULT_RENDER_FAR,
-                 ambient: float = 1.0, diffuse: float = 0.0, ground: bool = True) -> None:
+                 ambient: float = 1.0, diffuse: float = 0.0, ground: bool = True, renderer: str = "pybullet") -> None:
         self._closed = True
+        self.renderer = check_choice("renderer", renderer, RENDERERS)
         timestep = check_positive("timestep", timestep)
         g = as_array("gravity", gravity, (3,))
         self.render_near = check_positive("render_near", render_near)
@@ -201,6 +216,10 @@ class Simulation:
         self.diffuse = check_nonnegative("diffuse", diffuse)
         if self.ambient + self.diffuse <= 0.0:
             raise ValueError("ambient + diffuse must be > 0, or every target renders black")
+        if self.renderer == "raycast" and (self.ambient != 1.0 or self.diffuse != 0.0):
+            raise ValueError(f"renderer='raycast' draws flat lighting only (ambient=1, diffuse=0), got ambient="
+                             f"{self.ambient:g}, diffuse={self.diffuse:g}; use renderer='pybullet' for shading")
+        self._packed: PackedScene | None = None
         self._gravity = g
         self._ground = bool(ground)
         self._physics_id: int | None = None
@@ -463,6 +482,7 @@ class Simulation:
         """Register a target; its bodies are created by ``build()`` at the next render (see :meth:`_flush`)."""
         self._targets[record.name] = record
         self._pending[record.name] = build
+        self._packed = None
 
     def _flush(self) -> None:
         """Create the bodies of the targets added since the last render.
@@ -778,6 +798,7 @@ class Simulation:
                 p.removeBody(body, physicsClientId=self._render)
                 del self._body_shape[body]
         del self._targets[name]
+        self._packed = None
 
     def clear_targets(self) -> None:
         """Remove every target.
@@ -800,6 +821,7 @@ class Simulation:
         self._targets.clear()
         self._target_bodies.clear()
         self._pending.clear()
+        self._packed = None
 
     # ------------------------------------------------------------------ rendering
     def _projection(self, camera: PinholeCamera) -> list[float]:
@@ -848,17 +870,36 @@ class Simulation:
             rgb (H, W, 3) uint8, or ``(rgb, depth_m)`` with depth_m (H, W) float64: the depth Z along the optical
             axis in metres; background pixels read ``render_far``.
         """
-        self._check_open()
+        wMc = self._check_render(camera, wMc)
+        if self.renderer == "raycast":
+            rgb, Z = self._raycast(camera, wMc)
+            return (rgb, Z) if depth else rgb
         self._flush()
-        if not isinstance(camera, PinholeCamera):
-            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
-        wMc = check_pose("wMc", wMc)
         rgb, d, _ = self._raw_render(self._render, camera, wMc, self.ambient, self.diffuse, segmentation=False)
         if not depth:
             return rgb
+        return rgb, self._metric_depth(camera, d)
+
+    def _check_render(self, camera: PinholeCamera, wMc: np.ndarray) -> np.ndarray:
+        self._check_open()
+        if not isinstance(camera, PinholeCamera):
+            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+        return check_pose("wMc", wMc)
+
+    def _metric_depth(self, camera: PinholeCamera, d: object) -> np.ndarray:
         d = np.asarray(d, dtype=np.float64).reshape(camera.height, camera.width)
-        Z = np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
-        return rgb, Z
+        return np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
+
+    def packed_scene(self) -> PackedScene:
+        """The current targets packed for :mod:`vsenvs.sim.raycast` (one scene; rebuilt after a target change)."""
+        if self._packed is None:
+            self._packed = pack_scene(list(self._targets.values()))
+        return self._packed
+
+    def _raycast(self, camera: PinholeCamera, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rgb, Z = render_scenes(self.packed_scene(), wMc[None], camera.fx, camera.fy, camera.cx, camera.cy,
+                               camera.width, camera.height, self.render_near, self.render_far)
+        return rgb[0], Z[0]
 
     def render_luminance(self, camera: PinholeCamera, wMc: np.ndarray,
                          depth: bool = True) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
@@ -885,20 +926,18 @@ class Simulation:
             background pixels read 255), or ``(I, Z)`` with Z (H, W) float64 the depth along the optical axis in
             metres (background: ``render_far``).
         """
-        self._check_open()
-        self._flush()
-        if not isinstance(camera, PinholeCamera):
-            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
-        wMc = check_pose("wMc", wMc)
-        rgb, d, _ = self._raw_render(self._render, camera, wMc, 1.0, 0.0, segmentation=False)
+        wMc = self._check_render(camera, wMc)
+        if self.renderer == "raycast":
+            rgb, Z = self._raycast(camera, wMc)
+        else:
+            self._flush()
+            rgb, d, _ = self._raw_render(self._render, camera, wMc, 1.0, 0.0, segmentation=False)
         c = rgb.astype(np.float64)
         g = c[..., 1]
         I = g + LUMA_WEIGHTS[0] * (c[..., 0] - g) + LUMA_WEIGHTS[2] * (c[..., 2] - g)  # exact when R = G = B
         if not depth:
             return I
-        d = np.asarray(d, dtype=np.float64).reshape(camera.height, camera.width)
-        Z = np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
-        return I, Z
+        return I, (Z if self.renderer == "raycast" else self._metric_depth(camera, d))
 
     def render_external(self, width: int = 640, height: int = 480, wMc_view: np.ndarray | None = None,
                         fov_y_deg: float = 45.0) -> np.ndarray:
@@ -927,3 +966,34 @@ class Simulation:
         d_a, d_t = (np.asarray(d, dtype=np.float64).reshape(height, width) for d in (d_a, d_t))
         use_t = (seg_t >= 0) & ((seg_a < 0) | (d_t < d_a))
         return np.where(use_t[:, :, None], rgb_t, rgb_a)
+
+
+def render_batch(sims: Sequence[Simulation], camera: PinholeCamera, wMc: np.ndarray,
+                 depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Eye-in-hand images of several simulations, simulation i seen from ``wMc[i]``: :meth:`Simulation.render` of
+    each, in one compiled call when every simulation uses ``renderer="raycast"`` (one TinyRenderer call each
+    otherwise).
+
+    Args:
+        sims: N open simulations.
+        camera: intrinsics and image size, shared.
+        wMc: (N, 4, 4) camera poses in the world.
+        depth: also return the metric depths.
+
+    Returns:
+        rgb (N, H, W, 3) uint8, or ``(rgb, Z)`` with Z (N, H, W) float64 (m; background ``render_far``).
+    """
+    sims = list(sims)
+    poses = as_array("wMc", wMc, (len(sims), 4, 4))
+    checked = np.stack([sim._check_render(camera, poses[i]) for i, sim in enumerate(sims)]) if sims else poses
+    if sims and all(sim.renderer == "raycast" for sim in sims):
+        near, far = sims[0].render_near, sims[0].render_far
+        if any(sim.render_near != near or sim.render_far != far for sim in sims):
+            raise ValueError("render_batch needs simulations of equal render_near and render_far")
+        rgb, Z = render_scenes(concat_scenes([sim.packed_scene() for sim in sims]), checked, camera.fx, camera.fy,
+                               camera.cx, camera.cy, camera.width, camera.height, near, far)
+        return (rgb, Z) if depth else rgb
+    out = [sim.render(camera, checked[i], depth=True) for i, sim in enumerate(sims)]
+    rgb = np.stack([o[0] for o in out]) if out else np.zeros((0, camera.height, camera.width, 3), np.uint8)
+    Z = np.stack([o[1] for o in out]) if out else np.zeros((0, camera.height, camera.width))
+    return (rgb, Z) if depth else rgb
