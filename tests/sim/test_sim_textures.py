@@ -9,7 +9,7 @@ import pytest
 
 from vsenvs.camera import PinholeCamera
 from vsenvs.geometry import homogeneous, rotation_about
-from vsenvs.sim import Simulation
+from vsenvs.sim import RENDERERS, Simulation
 from vsenvs.sim.textures import (
     DEFAULT_SCALES,
     TexturedRect,
@@ -23,9 +23,9 @@ CAM = PinholeCamera(870.0, 870.0, 159.5, 119.5, 320, 240)  # the camera of ViSP'
 OFF_CENTRE = PinholeCamera(420.0, 430.0, 95.3, 50.8, 160, 120)
 
 
-@pytest.fixture(scope="module")
-def scene():
-    s = Simulation(ground=False)
+@pytest.fixture(scope="module", params=RENDERERS)
+def scene(request):
+    s = Simulation(ground=False, renderer=request.param)
     plane = s.add_textured_plane("plane", np.eye(4))
     yield s, plane
     s.close()
@@ -106,8 +106,9 @@ def test_brightness_constancy_surface_points_keep_their_grey_level(scene):
     assert np.abs(values[0] - values[1]).mean() < 2.5  # against a texture std of 40 grey levels
 
 
-def test_box_in_front_of_plane_render_and_depth_match_the_analytic_scene():
-    with Simulation(ground=False) as sim:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_box_in_front_of_plane_render_and_depth_match_the_analytic_scene(renderer):
+    with Simulation(ground=False, renderer=renderer) as sim:
         plane = sim.add_textured_plane("plane", np.eye(4), seed=1)
         box = sim.add_textured_box("box", homogeneous(np.eye(3), [0.05, 0.0, -0.1]), (0.1, 0.08, 0.12), seed=2)
         assert len(box.rects) == 6 and not box.rects[0].two_sided
