@@ -13,6 +13,7 @@ from vsenvs.envs import observers
 from vsenvs.envs.cylinder_radius import cylinder_from_limb_lines, perturb_lines
 from vsenvs.envs.measure import fit_image_line, line_chord, mask_edge_points
 from vsenvs.features import cylinder_feature, cylinder_limb_lines
+from vsenvs.sim import RENDERERS
 
 ENV_ID = "vsenvs/CylinderRadius-v0"
 POINT = [0.02, 0.01, 0.6]
@@ -243,9 +244,10 @@ def test_perturbed_lines_move_their_end_points_by_the_pixel_noise() -> None:
         np.testing.assert_allclose(d.mean(axis=0), 0.0, atol=0.05)
 
 
-def test_image_and_projection_limb_lines_agree_within_a_pixel() -> None:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_image_and_projection_limb_lines_agree_within_a_pixel(renderer: str) -> None:
     env_p = gym.make(ENV_ID, robot="free", measurement="projection")
-    env_i = gym.make(ENV_ID, robot="free", measurement="image")
+    env_i = gym.make(ENV_ID, robot="free", measurement="image", renderer=renderer)
     cam = env_p.unwrapped.camera
     for seed in range(3):
         _, ip = env_p.reset(seed=seed)

@@ -11,13 +11,14 @@ import vsenvs  # noqa: F401  (registers the ids)
 from baselines import make_baseline, play_episode
 from baselines.dense import top_direction
 from vsenvs.estimators.dense import observability_map
+from vsenvs.sim import RENDERERS
 
 ENV_ID = "vsenvs/DenseDepth-v0"
 
 
-@pytest.fixture(scope="module")
-def env():
-    e = gym.make(ENV_ID, robot="free")
+@pytest.fixture(scope="module", params=RENDERERS)
+def env(request):
+    e = gym.make(ENV_ID, robot="free", renderer=request.param)
     yield e
     e.close()
 
@@ -108,10 +109,11 @@ def test_top_direction_keeps_its_sign() -> None:
     assert top_direction(M2, None)[2] < 0.0  # backwards when it has an optical-axis component
 
 
-def test_active_dense_converges_faster_than_constant_velocity() -> None:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_active_dense_converges_faster_than_constant_velocity(renderer) -> None:
     """On the same seed: active-dense (top eigenvector of M) reaches 5 % before constant-velocity (the suite's
     default passive direction, mostly along the optical axis)."""
-    e = gym.make(ENV_ID, robot="free")
+    e = gym.make(ENV_ID, robot="free", renderer=renderer)
     times = {}
     for name in ("active-dense", "constant-velocity"):
         policy = make_baseline(name, e)

@@ -11,6 +11,7 @@ import vsenvs  # noqa: F401
 from baselines import make_baseline
 from vsenvs.envs.photometric_servo import DEFAULT_CDMO, GRID, coarse_grid, pose_error
 from vsenvs.geometry import exp_so3, homogeneous, inverse
+from vsenvs.sim import RENDERERS
 
 #: The camera displaced by 2 cm sideways and 1 degree about a tilted axis from its desired pose.
 DISPLACED = inverse(homogeneous(exp_so3(np.radians(1.0) * np.array([0.6, 0.8, 0.0])), [0.02, 0.0, 0.0])) @ DEFAULT_CDMO
@@ -30,9 +31,9 @@ def run(env, policy, options, steps=300):
     return info
 
 
-@pytest.fixture(scope="module")
-def env():
-    e = make()
+@pytest.fixture(scope="module", params=RENDERERS)
+def env(request):
+    e = make(renderer=request.param)
     yield e
     e.close()
 

@@ -12,6 +12,7 @@ from vsenvs.envs.measure import polygon_corners
 from vsenvs.envs.plane_structure import PLANE_POINTS, PLANE_POLYGON
 from vsenvs.estimators.sfm_models import PlanePointsModel
 from vsenvs.geometry import exp_so3, rotation_about
+from vsenvs.sim import RENDERERS
 
 ENV_ID = "vsenvs/PlaneStructure-v0"
 FEATURES = ("points", "moments")
@@ -153,9 +154,10 @@ def test_polygon_corners_are_sub_pixel_on_a_rasterised_polygon() -> None:
 
 
 @pytest.mark.parametrize("features", FEATURES)
-def test_image_and_projection_points_agree_within_a_pixel(features: str) -> None:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_image_and_projection_points_agree_within_a_pixel(features: str, renderer: str) -> None:
     env_p = gym.make(ENV_ID, robot="free", features=features, measurement="projection")
-    env_i = gym.make(ENV_ID, robot="free", features=features, measurement="image")
+    env_i = gym.make(ENV_ID, robot="free", features=features, measurement="image", renderer=renderer)
     cam = env_p.unwrapped.camera
     for seed in range(3):
         _, ip = env_p.reset(seed=seed)

@@ -9,6 +9,7 @@ import pytest
 import vsenvs  # noqa: F401  (registers the ids)
 from vsenvs.envs.ibvs_reach import DEFAULT_CDMO
 from vsenvs.geometry import exp_so3
+from vsenvs.sim import RENDERERS
 
 
 def _twist_action(env, u: np.ndarray) -> np.ndarray:
@@ -96,9 +97,10 @@ def test_ibvs_reach_task_error_is_the_norm_of_the_stacked_error() -> None:
 
 @pytest.mark.parametrize("env_id", ["vsenvs/PointDepth-v0", "vsenvs/IBVSReach-v0"])
 @pytest.mark.parametrize("robot", ["free", "panda"])
-def test_image_measurement_agrees_with_projection_within_a_pixel(env_id: str, robot: str) -> None:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_image_measurement_agrees_with_projection_within_a_pixel(env_id: str, robot: str, renderer: str) -> None:
     env_p = gym.make(env_id, robot=robot, measurement="projection")
-    env_i = gym.make(env_id, robot=robot, measurement="image")
+    env_i = gym.make(env_id, robot=robot, measurement="image", renderer=renderer)
     cam = env_p.unwrapped.camera
     for seed in range(3):
         _, ip = env_p.reset(seed=seed)

@@ -12,6 +12,7 @@ from vsenvs.envs import observers
 from vsenvs.envs.measure import ellipse_from_mask
 from vsenvs.envs.sphere_radius import ellipse_in_image, perturb_ellipse
 from vsenvs.features import project_sphere
+from vsenvs.sim import RENDERERS
 
 ENV_ID = "vsenvs/SphereRadius-v0"
 CENTER = [0.06, -0.02, 0.6]
@@ -209,9 +210,9 @@ def test_mask_moments_are_unbiased_without_the_pixel_area_term() -> None:
     np.testing.assert_allclose(corrected.mean(axis=0) - plain.mean(axis=0), 1.0 / 12.0, rtol=1e-9)
 
 
-def _image_vs_projection(seeds: range) -> list[tuple[dict, dict]]:
+def _image_vs_projection(seeds: range, renderer: str = "pybullet") -> list[tuple[dict, dict]]:
     env_p = gym.make(ENV_ID, robot="free", measurement="projection")
-    env_i = gym.make(ENV_ID, robot="free", measurement="image")
+    env_i = gym.make(ENV_ID, robot="free", measurement="image", renderer=renderer)
     pairs = []
     for seed in seeds:
         _, ip = env_p.reset(seed=seed)
@@ -226,9 +227,10 @@ def _image_vs_projection(seeds: range) -> list[tuple[dict, dict]]:
     return pairs
 
 
-def test_image_and_projection_centroids_agree_within_a_pixel() -> None:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_image_and_projection_centroids_agree_within_a_pixel(renderer: str) -> None:
     cam = PinholeCamera.default()
-    for ip, ii in _image_vs_projection(range(4)):
+    for ip, ii in _image_vs_projection(range(4), renderer):
         assert ii["visible"] and ip["visible"]
         gap = np.linalg.norm(cam.normalized_to_pixel(ip["centroid"]) - cam.normalized_to_pixel(ii["centroid"]))
         assert gap < 1.0
@@ -239,16 +241,18 @@ def test_image_and_projection_centroids_agree_within_a_pixel() -> None:
 
 def test_image_size_is_within_the_renderer_tessellation() -> None:
     """The sphere is drawn as a geodesic mesh whose outline is within 0.1 % of the sphere's in every view: |s|
-    measured from the image agrees with the projection to the pixel quantisation of the blob (under 1 %)."""
-    for ip, ii in _image_vs_projection(range(4)):
+    measured from the image agrees with the projection to the pixel quantisation of the blob (under 1 %); the ray
+    caster draws the sphere itself."""
+    for ip, ii in _image_vs_projection(range(4)) + _image_vs_projection(range(4), "raycast"):
         ratio = np.linalg.norm(ii["features"]) / np.linalg.norm(ip["features"])
         assert abs(ratio - 1.0) < 0.01
 
 
-def test_image_and_projection_ellipse_axes_agree_within_a_pixel() -> None:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_image_and_projection_ellipse_axes_agree_within_a_pixel(renderer: str) -> None:
     cam = PinholeCamera.default()
     F = np.diag([cam.fx, cam.fy])
-    for ip, ii in _image_vs_projection(range(4)):
+    for ip, ii in _image_vs_projection(range(4), renderer):
         axes = [2.0 * np.sqrt(np.linalg.eigvalsh(F @ np.array([[e[2], e[3]], [e[3], e[4]]]) @ F))
                 for e in (ip["ellipse"], ii["ellipse"])]
         assert np.max(np.abs(axes[0] - axes[1])) < 1.0

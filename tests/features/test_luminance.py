@@ -20,7 +20,7 @@ from vsenvs.features.luminance import (
     pixel_grid,
 )
 from vsenvs.geometry import homogeneous, integrate_pose, rotation_about
-from vsenvs.sim import Simulation
+from vsenvs.sim import RENDERERS, Simulation
 from vsenvs.sim.textures import procedural_texture
 
 CAM = PinholeCamera(870.0, 870.0, 159.5, 119.5, 320, 240)  # ViSP's photometric example camera
@@ -95,9 +95,9 @@ def fd_columns(sim: Simulation, cam: PinholeCamera, wMc: np.ndarray, normalized:
     return np.column_stack(cols)
 
 
-@pytest.fixture(scope="module")
-def plane_sim():
-    with Simulation(ground=False) as sim:
+@pytest.fixture(scope="module", params=RENDERERS)
+def plane_sim(request):
+    with Simulation(ground=False, renderer=request.param) as sim:
         sim.add_textured_plane("plane", np.eye(4))
         yield sim
 
