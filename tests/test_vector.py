@@ -10,7 +10,9 @@ import vsenvs  # noqa: F401
 from vsenvs.vector import make_vec, to_sb3
 
 CASES = [("vsenvs/PointDepth-v0", {}), ("vsenvs/PointDepth-v0", {"pixel_noise": 0.5, "n_points": 3}),
-         ("vsenvs/IBVSReach-v0", {"pixel_noise": 0.5}), ("vsenvs/ActiveIBVS-v0", {})]
+         ("vsenvs/IBVSReach-v0", {"pixel_noise": 0.5}), ("vsenvs/ActiveIBVS-v0", {}),
+         ("vsenvs/PointDepth-v0", {"n_points": 3, "obs_mode": "rgb", "renderer": "raycast"}),
+         ("vsenvs/IBVSReach-v0", {"obs_mode": "rgb", "renderer": "raycast", "image_size": (48, 64)})]
 
 
 @pytest.mark.parametrize("env_id, kwargs", CASES)
@@ -60,7 +62,11 @@ def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="num_envs"):
         make_vec("vsenvs/PointDepth-v0", num_envs=0)
     with pytest.raises(ValueError, match="obs_mode"):
+        make_vec("vsenvs/PointDepth-v0", num_envs=2, obs_mode="rgb+features")
+    with pytest.raises(ValueError, match="renderer='raycast'"):
         make_vec("vsenvs/PointDepth-v0", num_envs=2, obs_mode="rgb")
+    with pytest.raises(ValueError, match="renderer"):
+        make_vec("vsenvs/PointDepth-v0", num_envs=2, obs_mode="rgb", renderer="vulkan")
     venv = make_vec("vsenvs/PointDepth-v0", num_envs=2)
     venv.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(2, 6\)"):

@@ -17,8 +17,10 @@ Trajectories equal those of ``SyncVectorEnv`` over ``gym.make(env_id, robot="fre
 actions bit for bit (observations, rewards and their terms, terminations, infos; tests/test_vector.py).
 
 Supported: ``vsenvs/PointDepth-v0``, ``vsenvs/IBVSReach-v0`` and ``vsenvs/ActiveIBVS-v0`` with
-``obs_mode="features"``, ``measurement="projection"``, ``observer="active-sfm"`` (any ``dt``, ``pixel_noise``,
-``camera``, speed bounds, reward weights, ``observer_gain``; ``n_points`` for PointDepth); no reset options.
+``obs_mode="features"``, or ``obs_mode="rgb"`` with ``renderer="raycast"`` (the images of every copy in one compiled
+call of :func:`vsenvs.sim.raycast.render_scenes`, equal to the single environment's with the same renderer),
+``measurement="projection"``, ``observer="active-sfm"`` (any ``dt``, ``pixel_noise``, ``camera``, ``image_size``,
+speed bounds, reward weights, ``observer_gain``; ``n_points`` for PointDepth); no reset options.
 :func:`to_sb3` adapts the result to stable-baselines3's ``VecEnv``.
 
 Info: ``estimation_error``, ``sigma_min``, ``is_success``, ``visible``, ``time``, ``task_error``, each an (N,) array
@@ -49,6 +51,7 @@ from vsenvs.estimators.point_kernels import points_update_one
 from vsenvs.estimators.sfm_models import PerspectivePointsModel
 from vsenvs.registry import ENVS, env_spec
 from vsenvs.se3_kernels import integrate_twists
+from vsenvs.sim import Simulation, render_batch
 from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
 
 __all__ = ["make_vec", "BatchedPointDepthEnv", "to_sb3", "SUPPORTED_ENV_IDS"]
@@ -184,9 +187,13 @@ class BatchedPointDepthEnv(VectorEnv):
 
     def __init__(self, num_envs: int, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
                  env_id: str = "vsenvs/PointDepth-v0", **kwargs: Any) -> None:
-        for key, allowed in (("obs_mode", "features"), ("measurement", "projection"), ("observer", "active-sfm")):
+        for key, allowed in (("obs_mode", ("features", "rgb")), ("measurement", ("projection",)),
+                             ("observer", ("active-sfm",))):
             if key in kwargs:
-                check_choice(key, kwargs[key], (allowed,))
+                check_choice(key, kwargs[key], allowed)
+        if kwargs.get("obs_mode") == "rgb" and kwargs.get("renderer", "pybullet") != "raycast":
+            raise ValueError("make_vec renders obs_mode='rgb' with renderer='raycast' only (every copy in one "
+                             f"compiled call), got renderer={kwargs.get('renderer', 'pybullet')!r}")
         # One prototype validates the arguments exactly as gym.make would and resolves every default.
         check_choice("env_id", env_id, SUPPORTED_ENV_IDS)
         proto = self._make_prototype(env_id, kwargs)
@@ -237,6 +244,9 @@ class BatchedPointDepthEnv(VectorEnv):
         self._observer_params: ObserverSettings | None = None
         self._model = PerspectivePointsModel(N)
         self._scale = np.concatenate([np.full(3, self.vmax), np.full(3, self.wmax)])
+        self._rgb = proto.obs_mode == "rgb"
+        # rgb: one render-only simulation per copy holding its markers (the ray caster never opens PyBullet)
+        self._sims = [Simulation(ground=False, renderer=proto.sim.renderer) for _ in range(B)] if self._rgb else []
 
     @staticmethod
     def _make_prototype(env_id: str, kwargs: dict[str, Any]) -> PointDepthEnv:
@@ -258,6 +268,10 @@ class BatchedPointDepthEnv(VectorEnv):
             cP = PointDepthEnv.draw_points(rng, n)
             self._wP[i] = (wMc[:3, :3] @ cP.T).T + wMc[:3, 3]
         self._wMc[i] = wMc
+        if self._rgb:
+            sim = self._sims[i]
+            sim.clear_targets()
+            sim.add_points("points", self._wP[i], radius=self._proto.marker_radius, rgba=self._proto.marker_rgba)
         cPm, xy_m, _, visible, _ = measure_world_points(self.camera, self._wP[i], wMc, self._proto.pixel_noise, rng,
                                                          self._proto.border_margin)
         self._cP[i] = cPm
@@ -352,7 +366,7 @@ class BatchedPointDepthEnv(VectorEnv):
             # As SyncVectorEnv: a finished copy reports its reset observation and info, the last ones go in final_*.
             self._terms[done] = 0.0
             values = self._errors()
-            obs = np.where(done[:, None], self._observation(), obs)
+            obs = np.where(done.reshape(-1, *([1] * (obs.ndim - 1))), self._observation(), obs)
             infos = self._infos(success=np.where(done, False, success), values=values)
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
@@ -368,7 +382,10 @@ class BatchedPointDepthEnv(VectorEnv):
 
     def _observation(self) -> np.ndarray:
         """The observations (B, D) of the copies: the single environment's ``_feature_layout`` over the batch,
-        clipped by its ``_clip_features``."""
+        clipped by its ``_clip_features``; with ``obs_mode="rgb"`` the images (B, H, W, 3) of every copy's markers
+        from its camera, in one call."""
+        if self._rgb:
+            return render_batch(self._sims, self._proto.obs_camera, self._wMc)
         s = np.nan_to_num(self._s.reshape(self.num_envs, -1), nan=0.0)  # Measurement.finite_s of every copy
         f = type(self._proto)._feature_layout(s, self._z_hat, self._twist / self._scale, self._s_star)
         return self._proto._clip_features(f)
@@ -394,6 +411,8 @@ class BatchedPointDepthEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._proto.close()
+        for sim in self._sims:
+            sim.close()
 
 
 def to_sb3(venv: BatchedPointDepthEnv):

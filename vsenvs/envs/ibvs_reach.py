@@ -196,7 +196,7 @@ class IBVSReachEnv(PointDepthEnv):
                                      f"{self.min_option_depth:g} m), got Z = {Z.tolist()} m for {key}")
         self._wMo, self._wP, self.desired_features, self.desired_depths = target_geometry(
             self.camera, self.robot.camera_pose(), cMo, self.cdMo, self.model_points)
-        self.sim.add_points("points", self._wP, radius=0.008, rgba=(1.0, 0.0, 0.0, 1.0))
+        self.sim.add_points("points", self._wP, radius=self.marker_radius, rgba=self.marker_rgba)
         self._options = options
 
     @staticmethod

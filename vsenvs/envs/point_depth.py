@@ -106,6 +106,9 @@ class PointDepthEnv(VisualServoEnv):
     """
 
     reset_options: ClassVar[tuple[str, ...]] = ("points", "initial_depths")
+    #: radius (m) and colour of the rendered point markers.
+    marker_radius: ClassVar[float] = 0.008
+    marker_rgba: ClassVar[tuple[float, float, float, float]] = MARKER_RGBA
 
     def __init__(self, n_points: int = 1, observer: str = "active-sfm", observer_gain: float | None = None,
                  **kwargs: Any) -> None:
@@ -137,7 +140,7 @@ class PointDepthEnv(VisualServoEnv):
             cP = self.draw_points(self.np_random, n)
         wMc = self.robot.camera_pose()
         self._wP = np.ascontiguousarray((wMc[:3, :3] @ cP.T).T + wMc[:3, 3])
-        self.sim.add_points("points", self._wP, radius=0.008, rgba=MARKER_RGBA)
+        self.sim.add_points("points", self._wP, radius=self.marker_radius, rgba=self.marker_rgba)
         self._options = options
 
     @staticmethod
