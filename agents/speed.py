@@ -8,8 +8,9 @@ median over rounds of the ratio measured within one round.
 
 References: gymnasium's ``Pendulum-v1`` and, when panda-gym is installed, ``PandaReach-v3`` (random actions).
 Bare operations: a PyBullet ``stepSimulation`` of a scene with the Panda, a ``calculateJacobian`` of the Panda,
-an eye-in-hand render of four point markers alone at the observation size (after one warm-up call), and one
-update of the dense photometric observer at 84 x 84 and 160 x 120. PhotometricServo is also measured at each of
+an eye-in-hand render of four point markers alone and of an empty frame (the floor of a render) at the observation
+size (after one warm-up call), by each renderer, and one update of the dense photometric observer at 84 x 84 and
+160 x 120. PhotometricServo is also measured at each of
 ``photometric_sizes`` (its features step on the free camera, and one
 step of the ``photometric-vs`` law on its images).
 
@@ -22,6 +23,12 @@ a shared host: only measurements taken side by side compare); the ratio is repor
 and per second of throughput (means, resets included), as the median over rounds. DenseDepth's ``features`` step
 renders its textured scene itself: it is paired the same way with a bare luminance render of that scene
 (``bare_render``).
+
+Renderers: every row that renders (the ``rgb`` observations, and the ``features`` steps of DenseDepth and
+PhotometricServo, which render their images) is measured with each of ``renderers`` side by side; the rows of
+TinyRenderer (``"pybullet"``, the v0 default) keep their names, the others end in `` renderer=<name>``, and the
+ratio of the two renderers' rates is reported per row. The batched ``rgb`` rows run ``make_vec(...,
+obs_mode="rgb", renderer="raycast")`` at each of ``rgb_num_envs`` copies (env-steps per second).
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ import numpy as np
 import vsenvs
 from vsenvs.envs.base import OBS_MODES
 from vsenvs.registry import ALL_ROBOTS, env_spec
+from vsenvs.sim import RENDERERS
 
 __all__ = ["SpeedConfig", "run_speed", "format_table"]
 
@@ -69,6 +77,10 @@ class SpeedConfig:
     """environments whose batched vector env is compared with gymnasium's SyncVectorEnv"""
     num_envs: int = 256
     """copies in the vector-env comparison"""
+    renderers: tuple[str, ...] = RENDERERS
+    """eye-in-hand renderers of the rows that render, measured side by side"""
+    rgb_num_envs: tuple[int, ...] = (64, 256)
+    """copies of the batched rgb rows (make_vec with obs_mode="rgb", renderer="raycast") of each vector env"""
     photometric_sizes: tuple[str, ...] = ("84x84", "160x120")
     """feature image sizes (WxH) of the PhotometricServo rows: its features step on the free camera at that
     ``feature_size``, and one step of the ``photometric-vs`` law (L at the desired image) on its images"""
@@ -202,6 +214,11 @@ def _primitive_runner(name: str) -> Callable[[], dict[str, float]]:
     fn = {"pybullet stepSimulation (Panda)": lambda: bench.time_step_simulation(200),
           "pybullet calculateJacobian (Panda)": lambda: bench.time_pybullet_jacobian(200),
           "render 84x84, 4 markers alone": lambda: bench.time_render_targets(camera, 100),
+          "render 84x84, 4 markers alone renderer=raycast": lambda: bench.time_render_targets(
+              camera, 100, renderer="raycast"),
+          "render 84x84, empty frame": lambda: bench.time_render_targets(camera, 100, n_markers=0),
+          "render 84x84, empty frame renderer=raycast": lambda: bench.time_render_targets(
+              camera, 100, n_markers=0, renderer="raycast"),
           "dense observer update 84x84": lambda: _time_dense_observer(84, 84, 50),
           "dense observer update 160x120": lambda: _time_dense_observer(160, 120, 20)}[name]
     def run() -> dict[str, float]:
@@ -223,13 +240,20 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
 
     for name, values, known in (("env_ids", config.env_ids, vsenvs.ENV_IDS), ("robots", config.robots, ALL_ROBOTS),
                                 ("obs_modes", config.obs_modes, OBS_MODES),
-                                ("vector_envs", config.vector_envs, SUPPORTED_ENV_IDS)):
+                                ("vector_envs", config.vector_envs, SUPPORTED_ENV_IDS),
+                                ("renderers", config.renderers, RENDERERS)):
         for value in values:
             if value not in known:
                 raise ValueError(f"{name} must be among {', '.join(known)}; got {value!r}")
     for name in ("steps", "repeats", "num_envs"):
         if getattr(config, name) < 1:
             raise ValueError(f"{name} must be a positive integer, got {getattr(config, name)!r}")
+    try:
+        rgb_copies = [int(n) for n in config.rgb_num_envs]  # the command line gives strings
+    except ValueError:
+        rgb_copies = [0]
+    if any(n < 1 for n in rgb_copies):
+        raise ValueError(f"rgb_num_envs must be positive integers, got {list(config.rgb_num_envs)}")
     photometric = "vsenvs/PhotometricServo-v0"
     sizes = [_photometric_size(t) for t in config.photometric_sizes] if photometric in config.env_ids else []
     runners: dict[str, Callable[[], dict[str, float]]] = {}
@@ -237,15 +261,21 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
     for env_id in config.env_ids:
         for robot in (r for r in config.robots if r in env_spec(env_id).robots):
             for obs_mode in config.obs_modes:
-                key = f"{env_id} robot={robot} obs_mode={obs_mode}"
                 paired = obs_mode == "rgb" or (obs_mode == "features" and env_spec(env_id).kind == "dense")
-                runners[key] = _env_runner(env_id, config.steps, config.seed, paired_render=paired,
-                                           robot=robot, obs_mode=obs_mode)
-                meta[key] = {"kind": "env", "env_id": env_id, "robot": robot, "obs_mode": obs_mode}
+                renders = obs_mode != "features" or env_spec(env_id).kind in _RENDERING_KINDS
+                for renderer in (config.renderers if renders else ("pybullet",)):
+                    key = f"{env_id} robot={robot} obs_mode={obs_mode}" + _renderer_suffix(renderer)
+                    runners[key] = _env_runner(env_id, config.steps, config.seed, paired_render=paired,
+                                               robot=robot, obs_mode=obs_mode, renderer=renderer)
+                    meta[key] = {"kind": "env", "env_id": env_id, "robot": robot, "obs_mode": obs_mode,
+                                 "renderer": renderer}
     for h, w in sizes:
-        key = f"{photometric} feature_size={w}x{h} robot=free obs_mode=features"
-        runners[key] = _env_runner(photometric, config.steps, config.seed, robot="free", feature_size=(h, w))
-        meta[key] = {"kind": "env", "env_id": photometric, "robot": "free", "obs_mode": "features"}
+        for renderer in config.renderers:
+            key = f"{photometric} feature_size={w}x{h} robot=free obs_mode=features" + _renderer_suffix(renderer)
+            runners[key] = _env_runner(photometric, config.steps, config.seed, robot="free", feature_size=(h, w),
+                                       renderer=renderer)
+            meta[key] = {"kind": "env", "env_id": photometric, "robot": "free", "obs_mode": "features",
+                         "renderer": renderer}
         key = f"photometric-vs law step {w}x{h}"
         runners[key] = _photometric_law_runner((h, w))
         meta[key] = {"kind": "primitive"}
@@ -256,8 +286,10 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
 
         runners["PandaReach-v3"] = _env_runner("PandaReach-v3", config.steps, config.seed)
         meta["PandaReach-v3"] = {"kind": "reference"}
-    for name in ("pybullet stepSimulation (Panda)", "pybullet calculateJacobian (Panda)",
-                 "render 84x84, 4 markers alone", "dense observer update 84x84", "dense observer update 160x120"):
+    renders = [f"render 84x84, {scene}{_renderer_suffix(r)}" for scene in ("4 markers alone", "empty frame")
+               for r in config.renderers]
+    for name in ("pybullet stepSimulation (Panda)", "pybullet calculateJacobian (Panda)", *renders,
+                 "dense observer update 84x84", "dense observer update 160x120"):
         runners[name] = _primitive_runner(name)
         meta[name] = {"kind": "primitive"}
     for env_id in config.vector_envs:
@@ -272,6 +304,12 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
             lambda e=env_id, n=n: gym.vector.SyncVectorEnv([lambda: gym.make(e, robot="free")] * n), 5, config.seed)
         meta[key_b] = {"kind": "vector", "env_id": env_id}
         meta[key_s] = {"kind": "vector", "env_id": env_id}
+        if "rgb" in config.obs_modes and "raycast" in config.renderers:
+            for n_rgb in rgb_copies:
+                key = f"{env_id} make_vec num_envs={n_rgb} robot=free obs_mode=rgb renderer=raycast"
+                runners[key] = _vector_runner(lambda e=env_id, n=n_rgb: make_vec(
+                    e, num_envs=n, robot="free", obs_mode="rgb", renderer="raycast"), 50, config.seed)
+                meta[key] = {"kind": "vector", "env_id": env_id, "obs_mode": "rgb", "renderer": "raycast"}
     rounds: dict[str, list[dict[str, float]]] = {k: [] for k in runners}
     for r in range(config.repeats):
         for key, run in runners.items():
@@ -301,6 +339,15 @@ def _machine() -> dict[str, Any]:
             "processor": platform.processor() or platform.machine()}
 
 
+_RENDERING_KINDS = ("dense", "photometric")
+"""Kinds of environment whose ``features`` step renders its images (the renderer matters there too)."""
+
+
+def _renderer_suffix(renderer: str) -> str:
+    """The row-name suffix of a renderer: none for TinyRenderer (the v0 default, the names of earlier reports)."""
+    return "" if renderer == "pybullet" else f" renderer={renderer}"
+
+
 def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
     out: dict[str, float] = {}
     ref = results.get("PandaReach-v3", {}).get("rates")
@@ -314,11 +361,18 @@ def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
             # excluded), and per second of throughput (resets and every slow call included).
             out[f"step / bare render, median per call: {key}"] = row["paired_ratio_median"]
             out[f"step / bare render, throughput: {key}"] = row["paired_ratio_throughput"]
+        reference = key.replace(_renderer_suffix(row.get("renderer", "pybullet")), "")
+        if row.get("renderer", "pybullet") != "pybullet" and reference in results:
+            out[f"{row['renderer']} / pybullet steps: {reference}"] = _round_ratio(row["rates"],
+                                                                                 results[reference]["rates"])
     for key, row in results.items():
         if row["kind"] == "vector" and "make_vec" in key:
             sync = key.replace("make_vec", "SyncVectorEnv")
             if sync in results:
                 out[f"{key} / SyncVectorEnv"] = _round_ratio(row["rates"], results[sync]["rates"])
+            single = f"{row['env_id']} robot=free obs_mode=rgb"
+            if row.get("obs_mode") == "rgb" and single in results:
+                out[f"{key} / single env rgb steps (pybullet)"] = _round_ratio(row["rates"], results[single]["rates"])
     return out
 
 

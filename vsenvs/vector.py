@@ -51,7 +51,7 @@ from vsenvs.estimators.point_kernels import points_update_one
 from vsenvs.estimators.sfm_models import PerspectivePointsModel
 from vsenvs.registry import ENVS, env_spec
 from vsenvs.se3_kernels import integrate_twists
-from vsenvs.sim import Simulation, render_batch
+from vsenvs.sim import BatchRenderer, Simulation
 from vsenvs.sim.robots import DEFAULT_CAMERA_POSE
 
 __all__ = ["make_vec", "BatchedPointDepthEnv", "to_sb3", "SUPPORTED_ENV_IDS"]
@@ -247,6 +247,7 @@ class BatchedPointDepthEnv(VectorEnv):
         self._rgb = proto.obs_mode == "rgb"
         # rgb: one render-only simulation per copy holding its markers (the ray caster never opens PyBullet)
         self._sims = [Simulation(ground=False, renderer=proto.sim.renderer) for _ in range(B)] if self._rgb else []
+        self._images = BatchRenderer(self._sims)
 
     @staticmethod
     def _make_prototype(env_id: str, kwargs: dict[str, Any]) -> PointDepthEnv:
@@ -385,7 +386,7 @@ class BatchedPointDepthEnv(VectorEnv):
         clipped by its ``_clip_features``; with ``obs_mode="rgb"`` the images (B, H, W, 3) of every copy's markers
         from its camera, in one call."""
         if self._rgb:
-            return render_batch(self._sims, self._proto.obs_camera, self._wMc)
+            return self._images.render(self._proto.obs_camera, self._wMc)
         s = np.nan_to_num(self._s.reshape(self.num_envs, -1), nan=0.0)  # Measurement.finite_s of every copy
         f = type(self._proto)._feature_layout(s, self._z_hat, self._twist / self._scale, self._s_star)
         return self._proto._clip_features(f)

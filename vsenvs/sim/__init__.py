@@ -46,6 +46,7 @@ from vsenvs.sim.robots import (
 from vsenvs.sim.simulation import (
     LUMA_WEIGHTS,
     RENDERERS,
+    BatchRenderer,
     Simulation,
     look_at,
     matrix_to_quaternion,
@@ -105,4 +106,5 @@ __all__ = [
     "LUMA_WEIGHTS",
     "RENDERERS",
     "render_batch",
+    "BatchRenderer",
 ]

@@ -44,11 +44,15 @@ def time_pybullet_jacobian(n: int = 500) -> np.ndarray:
         return _timed(lambda: sim.jacobian("panda", 8, [0.0, 0.0, 0.05], q_all), n)
 
 
-def time_render_targets(camera: PinholeCamera, n: int = 200, n_markers: int = 4) -> np.ndarray:
+def time_render_targets(camera: PinholeCamera, n: int = 200, n_markers: int = 4,
+                        renderer: str = "pybullet") -> np.ndarray:
     """One eye-in-hand render of ``n_markers`` point markers alone (8 mm, 0.5 m ahead, the markers of the point
-    environments), at the camera's image size."""
-    with Simulation(ground=False) as sim:
+    environments), at the camera's image size, by ``renderer``; ``n_markers=0``: an empty frame (the floor of a
+    render's cost at that size)."""
+    with Simulation(ground=False, renderer=renderer) as sim:
         wMc = np.eye(4)
-        wP = np.column_stack([np.linspace(-0.05, 0.05, n_markers), np.zeros(n_markers), np.full(n_markers, 0.5)])
-        sim.add_points("markers", wP, radius=0.008)
+        if n_markers:
+            wP = np.column_stack([np.linspace(-0.05, 0.05, n_markers), np.zeros(n_markers),
+                                  np.full(n_markers, 0.5)])
+            sim.add_points("markers", wP, radius=0.008)
         return _timed(lambda: sim.render(camera, wMc), n)

@@ -317,16 +317,14 @@ def _render(kind: np.ndarray, oMw: np.ndarray, params: np.ndarray, bound: np.nda
             texture: np.ndarray, texels: np.ndarray, poly: np.ndarray, start: np.ndarray, wMc: np.ndarray,
             fx: float, fy: float, cx: float, cy: float, near: float, far: float, rgb: np.ndarray,
             depth: np.ndarray) -> None:
-    N, H, W = depth.shape
+    N, H, W = rgb.shape[:3]
+    shared = depth.shape[0] == 1  # one z-buffer reused for every image (their depths are not wanted)
     o = np.empty(3)
     d = np.empty(3)
     for n in range(N):
-        for v in range(H):
-            for u in range(W):
-                depth[n, v, u] = math.inf
-                rgb[n, v, u, 0] = 255
-                rgb[n, v, u, 1] = 255
-                rgb[n, v, u, 2] = 255
+        zb = depth[0] if shared else depth[n]
+        zb[:, :] = far
+        rgb[n] = 255
         cam = wMc[n]
         for i in range(start[n], start[n + 1]):
             M = oMw[i]
@@ -365,8 +363,8 @@ def _render(kind: np.ndarray, oMw: np.ndarray, params: np.ndarray, bound: np.nda
                     for r in range(3):
                         d[r] = oRc[r, 0] * xn + oRc[r, 1] * yn + oRc[r, 2]
                     t, x, y = _hit(k, o, d, p0, p1, p2, poly, near)
-                    if t <= far and t < depth[n, v, u]:
-                        depth[n, v, u] = t
+                    if t < zb[v, u]:
+                        zb[v, u] = t
                         if toff >= 0:
                             col = int(math.floor((x + p0) * (tcols / (2.0 * p0))))
                             row = int(math.floor((y + p1) * (trows / (2.0 * p1))))
@@ -380,14 +378,10 @@ def _render(kind: np.ndarray, oMw: np.ndarray, params: np.ndarray, bound: np.nda
                             rgb[n, v, u, 0] = colour[i, 0]
                             rgb[n, v, u, 1] = colour[i, 1]
                             rgb[n, v, u, 2] = colour[i, 2]
-        for v in range(H):
-            for u in range(W):
-                if depth[n, v, u] > far:
-                    depth[n, v, u] = far
 
 
 def render_scenes(scene: PackedScene, wMc: np.ndarray, fx: float, fy: float, cx: float, cy: float, width: int,
-                  height: int, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
+                  height: int, near: float, far: float, depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Images and depths of the S scenes of ``scene``, scene s seen from camera pose ``wMc[s]``.
 
     Args:
@@ -396,15 +390,16 @@ def render_scenes(scene: PackedScene, wMc: np.ndarray, fx: float, fy: float, cx:
         fx, fy, cx, cy: intrinsics, pixels (centre of the top-left pixel at (0, 0)).
         width, height: image size, pixels.
         near, far: clipping distances along the optical axis, m.
+        depth: return the depths (else one z-buffer serves every image, and None is returned for them).
 
     Returns:
         ``(rgb, Z)``: (S, H, W, 3) uint8 and (S, H, W) float64 depth along the optical axis (m; ``far`` where no
-        surface between ``near`` and ``far`` is seen, the pixel white there).
+        surface nearer than ``far`` and at least ``near`` ahead is seen, the pixel white there).
     """
     S = len(scene.start) - 1
     rgb = np.empty((S, height, width, 3), dtype=np.uint8)
-    Z = np.empty((S, height, width), dtype=np.float64)
+    Z = np.empty((S if depth else 1, height, width), dtype=np.float64)
     _render(scene.kind, scene.oMw, scene.params, scene.bound, scene.colour, scene.texture, scene.texels, scene.poly,
             scene.start, np.ascontiguousarray(wMc, dtype=np.float64).reshape(S, 4, 4), float(fx), float(fy),
             float(cx), float(cy), float(near), float(far), rgb, Z)
-    return rgb, Z
+    return rgb, (Z if depth else None)

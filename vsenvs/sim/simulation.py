@@ -54,7 +54,7 @@ from vsenvs.sim.textures import (
 )
 
 __all__ = ["Simulation", "look_at", "quaternion_to_matrix", "matrix_to_quaternion", "open_clients",
-           "LUMA_WEIGHTS", "RENDERERS", "render_batch"]
+           "LUMA_WEIGHTS", "RENDERERS", "render_batch", "BatchRenderer"]
 
 RENDERERS = ("pybullet", "raycast")
 """The eye-in-hand renderers of :class:`Simulation`: ``"pybullet"`` (TinyRenderer, the reference) and ``"raycast"``
@@ -968,32 +968,75 @@ class Simulation:
         return np.where(use_t[:, :, None], rgb_t, rgb_a)
 
 
-def render_batch(sims: Sequence[Simulation], camera: PinholeCamera, wMc: np.ndarray,
-                 depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """Eye-in-hand images of several simulations, simulation i seen from ``wMc[i]``: :meth:`Simulation.render` of
-    each, in one compiled call when every simulation uses ``renderer="raycast"`` (one TinyRenderer call each
-    otherwise).
+
+def _check_poses(name: str, M: np.ndarray, n: int) -> np.ndarray:
+    """``M`` as (n, 4, 4) rigid transforms (the checks of :func:`~vsenvs.geometry.check_pose` on the whole batch;
+    the first bad one raises its message, named ``name[i]``)."""
+    M = as_array(name, M, (n, 4, 4))
+    R = M[:, :3, :3]
+    defect = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2), initial=0.0)
+    row = np.abs(M[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1, initial=0.0)
+    bad = (defect > 1e-6) | (row > 1e-6) | (np.linalg.det(R) <= 0.0)
+    for i in np.flatnonzero(bad)[:1]:
+        check_pose(f"{name}[{i}]", M[i])
+        raise ValueError(f"{name}[{i}] must be a rigid transform [[R, t], [0, 1]], got {M[i].tolist()}")
+    return M
+
+
+class BatchRenderer:
+    """Eye-in-hand images of several simulations in one call (:meth:`render`), simulation i seen from ``wMc[i]``.
+
+    When every simulation uses ``renderer="raycast"`` their packed scenes are concatenated (again only after one
+    of them changes its targets) and ray-cast in one compiled call; otherwise each renders in turn.
 
     Args:
-        sims: N open simulations.
-        camera: intrinsics and image size, shared.
-        wMc: (N, 4, 4) camera poses in the world.
-        depth: also return the metric depths.
+        sims: N open simulations, of equal ``render_near`` and ``render_far``.
+    """
+
+    def __init__(self, sims: Sequence[Simulation]) -> None:
+        self.sims = list(sims)
+        if any(not isinstance(sim, Simulation) for sim in self.sims):
+            raise ValueError("sims must be Simulation objects")
+        if self.sims and any((s.render_near, s.render_far) != (self.sims[0].render_near, self.sims[0].render_far)
+                             for s in self.sims):
+            raise ValueError("the simulations of a batch must have equal render_near and render_far")
+        self._packs: list[PackedScene] = []
+        self._scene: PackedScene | None = None
+
+    def _packed(self) -> PackedScene:
+        packs = [sim.packed_scene() for sim in self.sims]
+        if self._scene is None or any(a is not b for a, b in zip(packs, self._packs)):
+            self._packs, self._scene = packs, concat_scenes(packs)
+        return self._scene
+
+    def render(self, camera: PinholeCamera, wMc: np.ndarray,
+               depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """rgb (N, H, W, 3) uint8, or ``(rgb, Z)`` with Z (N, H, W) float64 (m; background ``render_far``): what
+        :meth:`Simulation.render` of each simulation returns."""
+        if not isinstance(camera, PinholeCamera):
+            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+        N = len(self.sims)
+        poses = _check_poses("wMc", wMc, N)
+        for sim in self.sims:
+            sim._check_open()
+        if N and all(sim.renderer == "raycast" for sim in self.sims):
+            sim0 = self.sims[0]
+            rgb, Z = render_scenes(self._packed(), poses, camera.fx, camera.fy, camera.cx, camera.cy,
+                                   camera.width, camera.height, sim0.render_near, sim0.render_far, depth=depth)
+            return (rgb, Z) if depth else rgb
+        out = [sim.render(camera, poses[i], depth=True) for i, sim in enumerate(self.sims)]
+        rgb = np.stack([o[0] for o in out]) if out else np.zeros((0, camera.height, camera.width, 3), np.uint8)
+        Z = np.stack([o[1] for o in out]) if out else np.zeros((0, camera.height, camera.width))
+        return (rgb, Z) if depth else rgb
+
+
+def render_batch(sims: Sequence[Simulation], camera: PinholeCamera, wMc: np.ndarray,
+                 depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Eye-in-hand images of several simulations, simulation i seen from ``wMc[i]`` (N, 4, 4): :meth:`Simulation.render`
+    of each, in one compiled call when every simulation uses ``renderer="raycast"`` (see :class:`BatchRenderer`,
+    which also keeps the concatenated scenes between calls).
 
     Returns:
         rgb (N, H, W, 3) uint8, or ``(rgb, Z)`` with Z (N, H, W) float64 (m; background ``render_far``).
     """
-    sims = list(sims)
-    poses = as_array("wMc", wMc, (len(sims), 4, 4))
-    checked = np.stack([sim._check_render(camera, poses[i]) for i, sim in enumerate(sims)]) if sims else poses
-    if sims and all(sim.renderer == "raycast" for sim in sims):
-        near, far = sims[0].render_near, sims[0].render_far
-        if any(sim.render_near != near or sim.render_far != far for sim in sims):
-            raise ValueError("render_batch needs simulations of equal render_near and render_far")
-        rgb, Z = render_scenes(concat_scenes([sim.packed_scene() for sim in sims]), checked, camera.fx, camera.fy,
-                               camera.cx, camera.cy, camera.width, camera.height, near, far)
-        return (rgb, Z) if depth else rgb
-    out = [sim.render(camera, checked[i], depth=True) for i, sim in enumerate(sims)]
-    rgb = np.stack([o[0] for o in out]) if out else np.zeros((0, camera.height, camera.width, 3), np.uint8)
-    Z = np.stack([o[1] for o in out]) if out else np.zeros((0, camera.height, camera.width))
-    return (rgb, Z) if depth else rgb
+    return BatchRenderer(sims).render(camera, wMc, depth)
