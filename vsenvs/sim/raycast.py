@@ -233,34 +233,34 @@ def _nearer_root(a: float, b: float, c: float, tmin: float) -> float:
 
 
 @njit(cache=True)
-def _hit(kind: int, o: np.ndarray, d: np.ndarray, p0: float, p1: float, p2: float, poly: np.ndarray,
-         tmin: float) -> tuple[float, float, float]:
+def _hit(kind: int, o0: float, o1: float, o2: float, d0: float, d1: float, d2: float, p0: float, p1: float,
+         p2: float, tmin: float) -> tuple[float, float, float]:
     """``(t, x, y)``: the nearest ray parameter >= tmin where ``o + t d`` (object frame) meets the primitive (inf if
-    it misses) and the hit point's x_o, y_o (the texture coordinates of a rectangle)."""
+    it misses) and the hit point's x_o, y_o (the texture coordinates of a rectangle). For a polygon, the hit of its
+    plane (the caller tests the polygon). Scalars only: a call that passes arrays costs reference counting."""
     inf = math.inf
     if kind == SPHERE:
-        t = _nearer_root(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], o[0] * d[0] + o[1] * d[1] + o[2] * d[2],
-                         o[0] * o[0] + o[1] * o[1] + o[2] * o[2] - p0 * p0, tmin)
+        t = _nearer_root(d0 * d0 + d1 * d1 + d2 * d2, o0 * d0 + o1 * d1 + o2 * d2,
+                         o0 * o0 + o1 * o1 + o2 * o2 - p0 * p0, tmin)
         return t, 0.0, 0.0
     if kind == CYLINDER:
         best = inf
-        t = _nearer_root(d[0] * d[0] + d[1] * d[1], o[0] * d[0] + o[1] * d[1], o[0] * o[0] + o[1] * o[1] - p0 * p0,
-                         tmin)
-        if t < inf and abs(o[2] + t * d[2]) <= p1:
-            best = t
-        elif t < inf:  # the first crossing of the side is off the segment: the second may be on it
-            a = d[0] * d[0] + d[1] * d[1]
-            b = o[0] * d[0] + o[1] * d[1]
-            disc = b * b - a * (o[0] * o[0] + o[1] * o[1] - p0 * p0)
-            t2 = (-b + math.sqrt(disc)) / a
-            if t2 >= tmin and abs(o[2] + t2 * d[2]) <= p1:
-                best = t2
-        if d[2] != 0.0:
+        a = d0 * d0 + d1 * d1
+        b = o0 * d0 + o1 * d1
+        c = o0 * o0 + o1 * o1 - p0 * p0
+        disc = b * b - a * c
+        if a > 0.0 and disc >= 0.0:
+            s = math.sqrt(disc)
+            for t in ((-b - s) / a, (-b + s) / a):  # the side, nearer crossing first
+                if t >= tmin and abs(o2 + t * d2) <= p1:
+                    best = t
+                    break
+        if d2 != 0.0:
             for zc in (p1, -p1):
-                t = (zc - o[2]) / d[2]
+                t = (zc - o2) / d2
                 if tmin <= t < best:
-                    x = o[0] + t * d[0]
-                    y = o[1] + t * d[1]
+                    x = o0 + t * d0
+                    y = o1 + t * d1
                     if x * x + y * y <= p0 * p0:
                         best = t
         return best, 0.0, 0.0
@@ -269,12 +269,14 @@ def _hit(kind: int, o: np.ndarray, d: np.ndarray, p0: float, p1: float, p2: floa
         t1 = inf
         for k in range(3):
             h = p0 if k == 0 else (p1 if k == 1 else p2)
-            if d[k] == 0.0:
-                if abs(o[k]) > h:
+            ok = o0 if k == 0 else (o1 if k == 1 else o2)
+            dk = d0 if k == 0 else (d1 if k == 1 else d2)
+            if dk == 0.0:
+                if abs(ok) > h:
                     return inf, 0.0, 0.0
             else:
-                a = (-h - o[k]) / d[k]
-                b = (h - o[k]) / d[k]
+                a = (-h - ok) / dk
+                b = (h - ok) / dk
                 if a > b:
                     a, b = b, a
                 t0 = max(t0, a)
@@ -285,31 +287,18 @@ def _hit(kind: int, o: np.ndarray, d: np.ndarray, p0: float, p1: float, p2: floa
             return t0, 0.0, 0.0
         return (t1, 0.0, 0.0) if t1 >= tmin else (inf, 0.0, 0.0)
     # planar kinds: the plane z_o = 0
-    if d[2] == 0.0:
+    if d2 == 0.0:
         return inf, 0.0, 0.0
-    if kind == RECT and p2 <= 0.0 and o[2] <= 0.0:
+    if kind == RECT and p2 <= 0.0 and o2 <= 0.0:
         return inf, 0.0, 0.0  # a one-sided rectangle seen from behind
-    t = -o[2] / d[2]
+    t = -o2 / d2
     if t < tmin:
         return inf, 0.0, 0.0
-    x = o[0] + t * d[0]
-    y = o[1] + t * d[1]
-    if kind == RECT:
-        if abs(x) <= p0 and abs(y) <= p1:
-            return t, x, y
+    x = o0 + t * d0
+    y = o1 + t * d1
+    if kind == RECT and (abs(x) > p0 or abs(y) > p1):
         return inf, 0.0, 0.0
-    # POLYGON: even-odd crossing test
-    first = int(p0)
-    m = int(p1)
-    inside = False
-    j = first + m - 1
-    for i in range(first, first + m):
-        xi, yi = poly[i, 0], poly[i, 1]
-        xj, yj = poly[j, 0], poly[j, 1]
-        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
-            inside = not inside
-        j = i
-    return (t, x, y) if inside else (inf, 0.0, 0.0)
+    return t, x, y
 
 
 @njit(cache=True)
@@ -320,7 +309,8 @@ def _render(kind: np.ndarray, oMw: np.ndarray, params: np.ndarray, bound: np.nda
     N, H, W = rgb.shape[:3]
     shared = depth.shape[0] == 1  # one z-buffer reused for every image (their depths are not wanted)
     o = np.empty(3)
-    d = np.empty(3)
+    oRc = np.empty((3, 3))
+    C = np.empty(3)
     for n in range(N):
         zb = depth[0] if shared else depth[n]
         zb[:, :] = far
@@ -329,13 +319,11 @@ def _render(kind: np.ndarray, oMw: np.ndarray, params: np.ndarray, bound: np.nda
         for i in range(start[n], start[n + 1]):
             M = oMw[i]
             # the camera in the primitive's frame: oMc = oMw wMc
-            oRc = np.empty((3, 3))
             for r in range(3):
                 for c in range(3):
                     oRc[r, c] = M[r, 0] * cam[0, c] + M[r, 1] * cam[1, c] + M[r, 2] * cam[2, c]
                 o[r] = M[r, 0] * cam[0, 3] + M[r, 1] * cam[1, 3] + M[r, 2] * cam[2, 3] + M[r, 3]
             # image bounding box of the enclosing sphere (camera frame centre C, radius R)
-            C = np.empty(3)
             for r in range(3):
                 C[r] = (cam[0, r] * (bound[i, 0] - cam[0, 3]) + cam[1, r] * (bound[i, 1] - cam[1, 3])
                         + cam[2, r] * (bound[i, 2] - cam[2, 3]))
@@ -355,14 +343,27 @@ def _render(kind: np.ndarray, oMw: np.ndarray, params: np.ndarray, bound: np.nda
                 v1 = min(v1, int(math.ceil(cy + fy * ymax)) + 1)
             k = kind[i]
             p0, p1, p2 = params[i, 0], params[i, 1], params[i, 2]
+            first, m = int(p0), int(p1)  # a polygon's vertices
+            o0, o1, o2 = o[0], o[1], o[2]
             toff, trows, tcols = texture[i, 0], texture[i, 1], texture[i, 2]
             for v in range(v0, v1 + 1):
                 yn = (v - cy) / fy
                 for u in range(u0, u1 + 1):
                     xn = (u - cx) / fx
-                    for r in range(3):
-                        d[r] = oRc[r, 0] * xn + oRc[r, 1] * yn + oRc[r, 2]
-                    t, x, y = _hit(k, o, d, p0, p1, p2, poly, near)
+                    t, x, y = _hit(k, o0, o1, o2, oRc[0, 0] * xn + oRc[0, 1] * yn + oRc[0, 2],
+                                   oRc[1, 0] * xn + oRc[1, 1] * yn + oRc[1, 2],
+                                   oRc[2, 0] * xn + oRc[2, 1] * yn + oRc[2, 2], p0, p1, p2, near)
+                    if t < zb[v, u] and k == POLYGON:  # even-odd crossing test of the polygon's vertices
+                        inside = False
+                        j = first + m - 1
+                        for q in range(first, first + m):
+                            xi, yi = poly[q, 0], poly[q, 1]
+                            xj, yj = poly[j, 0], poly[j, 1]
+                            if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
+                                inside = not inside
+                            j = q
+                        if not inside:
+                            t = math.inf
                     if t < zb[v, u]:
                         zb[v, u] = t
                         if toff >= 0:
