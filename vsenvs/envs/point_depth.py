@@ -97,8 +97,9 @@ class PointDepthEnv(VisualServoEnv):
 
     The common arguments of :class:`vsenvs.envs.base.VisualServoEnv` (``robot``, ``dt`` = 0.04 s, ``obs_mode``,
     ``measurement``, ``pixel_noise``, ``camera``, ``max_linear_velocity`` = 0.1 m/s, ``max_angular_velocity``
-    = 0.5 rad/s, ``reward_weights``, ``render_mode``, ``image_size``, ``control_mode``), plus ``n_points`` (default
-    1), ``observer`` ("active-sfm" or "ekf") and ``observer_gain`` (alpha of the active-SfM observer).
+    = 0.5 rad/s, ``reward_weights``, ``render_mode``, ``image_size``, ``control_mode``, ``renderer``), plus
+    ``n_points`` (default 1), ``observer`` ("active-sfm" or "ekf") and ``observer_gain`` (alpha of the active-SfM
+    observer).
 
     ## Version history
 

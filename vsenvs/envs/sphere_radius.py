@@ -180,9 +180,9 @@ class SphereRadiusEnv(RadiusEstimationEnv):
 
     The common arguments of :class:`vsenvs.envs.base.VisualServoEnv` (``robot``, ``dt`` = 0.04 s, ``obs_mode``,
     ``measurement``, ``pixel_noise``, ``camera``, ``max_linear_velocity`` = 0.1 m/s, ``max_angular_velocity``
-    = 0.5 rad/s, ``reward_weights``, ``render_mode``, ``image_size``, ``control_mode``), plus ``observer_gain``
-    (alpha; default :data:`vsenvs.envs.observers.DEFAULT_SPHERE_ALPHA` = 3600: w_n = 6 rad/s at 0.1 m/s, the 2 %
-    tolerance reached in 0.97 s from a 100 % initial error).
+    = 0.5 rad/s, ``reward_weights``, ``render_mode``, ``image_size``, ``control_mode``, ``renderer``), plus
+    ``observer_gain`` (alpha; default :data:`vsenvs.envs.observers.DEFAULT_SPHERE_ALPHA` = 3600: w_n = 6 rad/s at
+    0.1 m/s, the 2 % tolerance reached in 0.97 s from a 100 % initial error).
 
     ## Version history
 
