@@ -345,6 +345,31 @@ def _render(kind: np.ndarray, oMw: np.ndarray, params: np.ndarray, bound: np.nda
             p0, p1, p2 = params[i, 0], params[i, 1], params[i, 2]
             first, m = int(p0), int(p1)  # a polygon's vertices
             o0, o1, o2 = o[0], o[1], o[2]
+            if k == CYLINDER or k == BOX or k == RECT:
+                # tighter: the image bounding box of the primitive's box in its frame (half extents e), when all
+                # of its corners are ahead of the near plane; corner c in the camera frame is oRc^T (c - o)
+                e0, e1 = p0, (p0 if k == CYLINDER else p1)
+                e2 = p1 if k == CYLINDER else (p2 if k == BOX else 0.0)
+                ahead = True
+                xmin = ymin = math.inf
+                xmax = ymax = -math.inf
+                for corner in range(8):
+                    q0 = (e0 if corner & 1 else -e0) - o0
+                    q1 = (e1 if corner & 2 else -e1) - o1
+                    q2 = (e2 if corner & 4 else -e2) - o2
+                    zc = oRc[0, 2] * q0 + oRc[1, 2] * q1 + oRc[2, 2] * q2
+                    if zc <= near:
+                        ahead = False
+                        break
+                    xc = (oRc[0, 0] * q0 + oRc[1, 0] * q1 + oRc[2, 0] * q2) / zc
+                    yc = (oRc[0, 1] * q0 + oRc[1, 1] * q1 + oRc[2, 1] * q2) / zc
+                    xmin, xmax = min(xmin, xc), max(xmax, xc)
+                    ymin, ymax = min(ymin, yc), max(ymax, yc)
+                if ahead:
+                    u0 = max(u0, int(math.floor(cx + fx * xmin)) - 1)
+                    u1 = min(u1, int(math.ceil(cx + fx * xmax)) + 1)
+                    v0 = max(v0, int(math.floor(cy + fy * ymin)) - 1)
+                    v1 = min(v1, int(math.ceil(cy + fy * ymax)) + 1)
             toff, trows, tcols = texture[i, 0], texture[i, 1], texture[i, 2]
             for v in range(v0, v1 + 1):
                 yn = (v - cy) / fy
