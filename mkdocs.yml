@@ -55,6 +55,7 @@ nav:
   - Speed: speed.md
   - Reliability: reliability.md
   - Input policy: input-policy.md
+  - Renderers: renderer.md
   - Contributing: contributing.md
   - API:
       - api/index.md

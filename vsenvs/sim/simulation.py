@@ -31,10 +31,11 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from vsenvs._checks import as_array, check_nonnegative, check_positive
+from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
 from vsenvs.camera import PinholeCamera, _gl_view
 from vsenvs.geometry import check_pose
 from vsenvs.sim.meshes import cylinder_mesh, cylinder_segments, sphere_mesh
+from vsenvs.sim.raycast import PackedScene, concat_scenes, pack_scene, render_scenes
 from vsenvs.sim.targets import (
     CylinderTarget,
     PlaneTarget,
@@ -53,7 +54,16 @@ from vsenvs.sim.textures import (
 )
 
 __all__ = ["Simulation", "look_at", "quaternion_to_matrix", "matrix_to_quaternion", "open_clients",
-           "LUMA_WEIGHTS"]
+           "LUMA_WEIGHTS", "RENDERERS", "render_batch", "BatchRenderer"]
+
+RENDERERS = ("pybullet", "raycast")
+"""The eye-in-hand renderers of :class:`Simulation`: ``"pybullet"`` (TinyRenderer, the reference) and ``"raycast"``
+(:mod:`vsenvs.sim.raycast`, the analytic surfaces ray-cast exactly, compiled and batched).
+
+The ray caster agrees with TinyRenderer (tests/sim/test_raycast.py): flat colours equal, silhouettes within the
+facets of TinyRenderer's meshes, textured surfaces equal at every pixel but texel-boundary ties, depth on planar
+surfaces within 1e-4 m. It draws the true surfaces where TinyRenderer draws meshes (its point markers and posts
+are PyBullet's coarse hulls, its spheres and cylinders the fine meshes of :mod:`vsenvs.sim.meshes`)."""
 
 #: PyBullet's number of client slots per process (``MAX_PHYSICS_CLIENTS`` of its C API).
 _MAX_CLIENTS = 1024
@@ -183,14 +193,19 @@ class Simulation:
             ``diffuse > 0`` the light comes from the camera (a headlight), shading curved surfaces.
         ground: add a visual-only grey ground (top face at z = -5 mm) to the physics client, seen only by
             :meth:`render_external`.
+        renderer: the eye-in-hand renderer of :meth:`render` and :meth:`render_luminance`, one of
+            :data:`RENDERERS`: ``"pybullet"`` (TinyRenderer) or ``"raycast"`` (compiled ray casting of the target
+            records, flat lighting only; the targets then never become PyBullet bodies unless
+            :meth:`render_external` is called).
 
     The object is a context manager; :meth:`close` is idempotent and also runs on garbage collection.
     """
 
     def __init__(self, timestep: float = 1.0 / 240.0, gravity: Sequence[float] = (0.0, 0.0, -9.81),
                  render_near: float = DEFAULT_RENDER_NEAR, render_far: float = DEFAULT_RENDER_FAR,
-                 ambient: float = 1.0, diffuse: float = 0.0, ground: bool = True) -> None:
+                 ambient: float = 1.0, diffuse: float = 0.0, ground: bool = True, renderer: str = "pybullet") -> None:
         self._closed = True
+        self.renderer = check_choice("renderer", renderer, RENDERERS)
         timestep = check_positive("timestep", timestep)
         g = as_array("gravity", gravity, (3,))
         self.render_near = check_positive("render_near", render_near)
@@ -201,6 +216,10 @@ class Simulation:
         self.diffuse = check_nonnegative("diffuse", diffuse)
         if self.ambient + self.diffuse <= 0.0:
             raise ValueError("ambient + diffuse must be > 0, or every target renders black")
+        if self.renderer == "raycast" and (self.ambient != 1.0 or self.diffuse != 0.0):
+            raise ValueError(f"renderer='raycast' draws flat lighting only (ambient=1, diffuse=0), got ambient="
+                             f"{self.ambient:g}, diffuse={self.diffuse:g}; use renderer='pybullet' for shading")
+        self._packed: PackedScene | None = None
         self._gravity = g
         self._ground = bool(ground)
         self._physics_id: int | None = None
@@ -463,6 +482,7 @@ class Simulation:
         """Register a target; its bodies are created by ``build()`` at the next render (see :meth:`_flush`)."""
         self._targets[record.name] = record
         self._pending[record.name] = build
+        self._packed = None
 
     def _flush(self) -> None:
         """Create the bodies of the targets added since the last render.
@@ -778,6 +798,7 @@ class Simulation:
                 p.removeBody(body, physicsClientId=self._render)
                 del self._body_shape[body]
         del self._targets[name]
+        self._packed = None
 
     def clear_targets(self) -> None:
         """Remove every target.
@@ -800,6 +821,7 @@ class Simulation:
         self._targets.clear()
         self._target_bodies.clear()
         self._pending.clear()
+        self._packed = None
 
     # ------------------------------------------------------------------ rendering
     def _projection(self, camera: PinholeCamera) -> list[float]:
@@ -848,17 +870,36 @@ class Simulation:
             rgb (H, W, 3) uint8, or ``(rgb, depth_m)`` with depth_m (H, W) float64: the depth Z along the optical
             axis in metres; background pixels read ``render_far``.
         """
-        self._check_open()
+        wMc = self._check_render(camera, wMc)
+        if self.renderer == "raycast":
+            rgb, Z = self._raycast(camera, wMc)
+            return (rgb, Z) if depth else rgb
         self._flush()
-        if not isinstance(camera, PinholeCamera):
-            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
-        wMc = check_pose("wMc", wMc)
         rgb, d, _ = self._raw_render(self._render, camera, wMc, self.ambient, self.diffuse, segmentation=False)
         if not depth:
             return rgb
+        return rgb, self._metric_depth(camera, d)
+
+    def _check_render(self, camera: PinholeCamera, wMc: np.ndarray) -> np.ndarray:
+        self._check_open()
+        if not isinstance(camera, PinholeCamera):
+            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+        return check_pose("wMc", wMc)
+
+    def _metric_depth(self, camera: PinholeCamera, d: object) -> np.ndarray:
         d = np.asarray(d, dtype=np.float64).reshape(camera.height, camera.width)
-        Z = np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
-        return rgb, Z
+        return np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
+
+    def packed_scene(self) -> PackedScene:
+        """The current targets packed for :mod:`vsenvs.sim.raycast` (one scene; rebuilt after a target change)."""
+        if self._packed is None:
+            self._packed = pack_scene(list(self._targets.values()))
+        return self._packed
+
+    def _raycast(self, camera: PinholeCamera, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rgb, Z = render_scenes(self.packed_scene(), wMc[None], camera.fx, camera.fy, camera.cx, camera.cy,
+                               camera.width, camera.height, self.render_near, self.render_far)
+        return rgb[0], Z[0]
 
     def render_luminance(self, camera: PinholeCamera, wMc: np.ndarray,
                          depth: bool = True) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
@@ -885,20 +926,18 @@ class Simulation:
             background pixels read 255), or ``(I, Z)`` with Z (H, W) float64 the depth along the optical axis in
             metres (background: ``render_far``).
         """
-        self._check_open()
-        self._flush()
-        if not isinstance(camera, PinholeCamera):
-            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
-        wMc = check_pose("wMc", wMc)
-        rgb, d, _ = self._raw_render(self._render, camera, wMc, 1.0, 0.0, segmentation=False)
+        wMc = self._check_render(camera, wMc)
+        if self.renderer == "raycast":
+            rgb, Z = self._raycast(camera, wMc)
+        else:
+            self._flush()
+            rgb, d, _ = self._raw_render(self._render, camera, wMc, 1.0, 0.0, segmentation=False)
         c = rgb.astype(np.float64)
         g = c[..., 1]
         I = g + LUMA_WEIGHTS[0] * (c[..., 0] - g) + LUMA_WEIGHTS[2] * (c[..., 2] - g)  # exact when R = G = B
         if not depth:
             return I
-        d = np.asarray(d, dtype=np.float64).reshape(camera.height, camera.width)
-        Z = np.minimum(camera.depth_from_buffer(d, self.render_near, self.render_far), self.render_far)
-        return I, Z
+        return I, (Z if self.renderer == "raycast" else self._metric_depth(camera, d))
 
     def render_external(self, width: int = 640, height: int = 480, wMc_view: np.ndarray | None = None,
                         fov_y_deg: float = 45.0) -> np.ndarray:
@@ -927,3 +966,77 @@ class Simulation:
         d_a, d_t = (np.asarray(d, dtype=np.float64).reshape(height, width) for d in (d_a, d_t))
         use_t = (seg_t >= 0) & ((seg_a < 0) | (d_t < d_a))
         return np.where(use_t[:, :, None], rgb_t, rgb_a)
+
+
+
+def _check_poses(name: str, M: np.ndarray, n: int) -> np.ndarray:
+    """``M`` as (n, 4, 4) rigid transforms (the checks of :func:`~vsenvs.geometry.check_pose` on the whole batch;
+    the first bad one raises its message, named ``name[i]``)."""
+    M = as_array(name, M, (n, 4, 4))
+    R = M[:, :3, :3]
+    defect = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2), initial=0.0)
+    row = np.abs(M[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1, initial=0.0)
+    bad = (defect > 1e-6) | (row > 1e-6) | (np.linalg.det(R) <= 0.0)
+    for i in np.flatnonzero(bad)[:1]:
+        check_pose(f"{name}[{i}]", M[i])
+        raise ValueError(f"{name}[{i}] must be a rigid transform [[R, t], [0, 1]], got {M[i].tolist()}")
+    return M
+
+
+class BatchRenderer:
+    """Eye-in-hand images of several simulations in one call (:meth:`render`), simulation i seen from ``wMc[i]``.
+
+    When every simulation uses ``renderer="raycast"`` their packed scenes are concatenated (again only after one
+    of them changes its targets) and ray-cast in one compiled call; otherwise each renders in turn.
+
+    Args:
+        sims: N open simulations, of equal ``render_near`` and ``render_far``.
+    """
+
+    def __init__(self, sims: Sequence[Simulation]) -> None:
+        self.sims = list(sims)
+        if any(not isinstance(sim, Simulation) for sim in self.sims):
+            raise ValueError("sims must be Simulation objects")
+        if self.sims and any((s.render_near, s.render_far) != (self.sims[0].render_near, self.sims[0].render_far)
+                             for s in self.sims):
+            raise ValueError("the simulations of a batch must have equal render_near and render_far")
+        self._packs: list[PackedScene] = []
+        self._scene: PackedScene | None = None
+
+    def _packed(self) -> PackedScene:
+        packs = [sim.packed_scene() for sim in self.sims]
+        if self._scene is None or any(a is not b for a, b in zip(packs, self._packs)):
+            self._packs, self._scene = packs, concat_scenes(packs)
+        return self._scene
+
+    def render(self, camera: PinholeCamera, wMc: np.ndarray,
+               depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """rgb (N, H, W, 3) uint8, or ``(rgb, Z)`` with Z (N, H, W) float64 (m; background ``render_far``): what
+        :meth:`Simulation.render` of each simulation returns."""
+        if not isinstance(camera, PinholeCamera):
+            raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+        N = len(self.sims)
+        poses = _check_poses("wMc", wMc, N)
+        for sim in self.sims:
+            sim._check_open()
+        if N and all(sim.renderer == "raycast" for sim in self.sims):
+            sim0 = self.sims[0]
+            rgb, Z = render_scenes(self._packed(), poses, camera.fx, camera.fy, camera.cx, camera.cy,
+                                   camera.width, camera.height, sim0.render_near, sim0.render_far, depth=depth)
+            return (rgb, Z) if depth else rgb
+        out = [sim.render(camera, poses[i], depth=True) for i, sim in enumerate(self.sims)]
+        rgb = np.stack([o[0] for o in out]) if out else np.zeros((0, camera.height, camera.width, 3), np.uint8)
+        Z = np.stack([o[1] for o in out]) if out else np.zeros((0, camera.height, camera.width))
+        return (rgb, Z) if depth else rgb
+
+
+def render_batch(sims: Sequence[Simulation], camera: PinholeCamera, wMc: np.ndarray,
+                 depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Eye-in-hand images of several simulations, simulation i seen from ``wMc[i]`` (N, 4, 4): :meth:`Simulation.render`
+    of each, in one compiled call when every simulation uses ``renderer="raycast"`` (see :class:`BatchRenderer`,
+    which also keeps the concatenated scenes between calls).
+
+    Returns:
+        rgb (N, H, W, 3) uint8, or ``(rgb, Z)`` with Z (N, H, W) float64 (m; background ``render_far``).
+    """
+    return BatchRenderer(sims).render(camera, wMc, depth)
