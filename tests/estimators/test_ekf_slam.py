@@ -220,6 +220,62 @@ def test_joseph_update_keeps_the_covariance_symmetric_positive() -> None:
     assert eig.min() > -1e-12 * eig.max()
 
 
+def _twin_runs(oc: bool, steps: int = 80, seed: int = 5):
+    """Two copies of the filter fed the same odometry and bearings (of a seeded true run): the second starts with
+    ``N C N^T`` more prior covariance along the unobservable directions N (world translation, rotation about the
+    origin). Returns both filters and C."""
+    rng = np.random.default_rng(seed)
+    start = np.array([0.3, -0.2, 0.4])
+    n0 = np.array([[1.0, 0.0, -start[1]], [0.0, 1.0, start[0]], [0.0, 0.0, 1.0]])
+    c = np.diag([0.02, 0.01, 0.004])
+    filters = [EKFSLAM(len(LANDMARKS), B, wheel_noise=0.05, camera_offset=OFFSET, observability_constrained=oc)
+               for _ in range(2)]
+    filters[0].reset(start, 1e-4 * np.eye(3))
+    filters[1].reset(start, 1e-4 * np.eye(3) + n0 @ c @ n0.T)
+    truth = start.copy()
+    for t in range(steps):
+        odo = np.array([(0.3 + B * 0.3 * math.sin(0.1 * t)) * 0.1, (0.3 - B * 0.3 * math.sin(0.1 * t)) * 0.1])
+        truth = motion(truth, odo * (1.0 + 0.05 * rng.standard_normal(2)), B)[0]
+        cam = _camera(truth)
+        bearings = [(i, wrap_angle(math.atan2(*(m - cam)[::-1]) - truth[2]) + 0.01 * rng.standard_normal())
+                    for i, m in enumerate(LANDMARKS)
+                    if abs(wrap_angle(math.atan2(*(m - cam)[::-1]) - truth[2])) <= FOV]
+        for f in filters:
+            f.predict(odo)
+            for i, z in bearings:
+                f.update(i, z, 0.01**2)
+    return filters, c
+
+
+def test_oc_ekf_gains_no_information_along_the_unobservable_directions() -> None:
+    """The OC-EKF's linearised model keeps N unobservable: extra prior covariance N C N^T along it is carried
+    unchanged (P_k + N_k C N_k^T) and changes no estimate, for the whole run; the standard EKF reduces it (gains
+    information it cannot have: Huang, Mourikis & Roumeliotis, IJRR 2010)."""
+    (a, b), c = _twin_runs(True)
+    assert a.initialised.sum() >= 4
+    n = a.unobservable_directions()
+    np.testing.assert_allclose(b.covariance, a.covariance + n @ c @ n.T, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(b.state, a.state, rtol=0.0, atol=1e-12)
+    (a, b), c = _twin_runs(False)
+    n = a.unobservable_directions()
+    extra = b.covariance - a.covariance
+    # the standard EKF's Jacobians at successive estimates do not keep N unobservable: the prior along it is not
+    # carried unchanged
+    assert np.abs(extra - n @ c @ n.T).max() > 1e-3
+    assert np.abs(b.state - a.state).max() > 1e-3
+
+
+def test_oc_ekf_bearing_row_annihilates_the_unobservable_directions() -> None:
+    """After an update the OC-EKF's bearing Jacobian (the projected row) has H N = 0 while the row at the estimate
+    does not, and the translation directions are annihilated by both (the bearing is invariant to them)."""
+    (a, _), _ = _twin_runs(True, steps=30)
+    n = a.unobservable_directions()
+    i = int(np.flatnonzero(a.initialised)[0])
+    _, h = a.predicted_bearing(i)
+    assert abs(h @ n[:, 0]) < 1e-12 and abs(h @ n[:, 1]) < 1e-12
+    assert abs(h @ n[:, 2]) > 1e-6
+
+
 def test_bad_arguments_raise() -> None:
     with pytest.raises(ValueError, match="n_landmarks"):
         EKFSLAM(0, B)
@@ -229,6 +285,8 @@ def test_bad_arguments_raise() -> None:
         EKFSLAM(2, B, wheel_noise=0.0, wheel_noise_floor=0.0)
     with pytest.raises(ValueError, match="min_range"):
         EKFSLAM(2, B, min_range=0.0)
+    with pytest.raises(ValueError, match="observability_constrained must be True or False, got 'yes'"):
+        EKFSLAM(2, B, observability_constrained="yes")
     ekf = EKFSLAM(2, B)
     ekf.reset(np.zeros(3))
     with pytest.raises(ValueError, match="landmark"):

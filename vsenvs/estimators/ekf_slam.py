@@ -49,6 +49,25 @@ insensitivity to an error in K (the error in P is second order in it) but, being
 protection of positive semi-definiteness under rounding that the factored form (a sum of two positive
 semi-definite terms) has (docs/maths.md#ekf-slam).
 
+Consistency (``observability_constrained=True``, the OC-EKF). Planar SLAM cannot observe a global translation or a
+global rotation of the whole scene (the bearings do not change), a 3-dimensional unobservable subspace spanned at a
+state ``X`` by the columns of ``N(X)``: ``(1, 0)`` and ``(0, 1)`` on every position (the pose's and each anchor's),
+and the rotation about the world origin, ``J (x, y) = (-y, x)`` on every position, 1 on the heading and on every
+azimuth ``phi``, 0 on every ``rho``. The standard EKF evaluates its Jacobians at successive estimates, which makes
+the rotation direction spuriously observable in its linearised model: the filter gains information it cannot
+have and becomes overconfident (Julier & Uhlmann, "A counter example to the theory of simultaneous localization
+and map building", ICRA 2001; Bailey et al. 2006; Huang, Mourikis & Roumeliotis, "Observability-based rules for
+designing consistent EKF SLAM estimators", IJRR 29(5), 2010). The OC-EKF (Huang et al. 2010; in the projection
+form of Hesch, Kottas, Bowman & Roumeliotis, "Consistency analysis and improvement of vision-aided inertial
+navigation", IEEE T-RO 30(1), 2014) keeps ``N`` unobservable in the linearised model: the pose's rotation column is
+taken at the position ``l`` of the last prediction, the heading column of ``F_x`` becomes ``J (p' - l)`` (``p'``: the
+predicted position; then ``l <- p'``), so that ``F_x N_k = N_k+1``; a new landmark's rotation column is ``J_init``
+applied to the pose's (fixed from then on, landmarks being static); and each bearing's Jacobian row ``H`` (7
+non-zero entries) is replaced by ``H - (H N) (N^T N)^-1 N^T`` (N restricted to those 7 rows), the smallest change
+that makes ``H N = 0``. The predicted bearing, the innovation and the noise Jacobian ``F_u`` stay at the latest
+estimates. Consequence, tested: adding any covariance ``N C N^T`` along the unobservable directions to the prior
+adds exactly ``N C N^T`` to every later covariance and changes no estimate.
+
 Initialisation (undelayed, from one bearing, Civera et al. 2008): ``(x0, y0) = c``, ``phi = theta + beta``,
 ``rho = rho_0`` with std ``sigma_rho``; by default ``rho_0 = sigma_rho = 1 / (3 min_range)``, so that the prior's
 two-sigma interval spans from ``min_range`` to infinity (rho = 0 one sigma below the mean), as Civera et al. choose
@@ -210,13 +229,19 @@ def chi2_gate(probability: float, dof: int = 1) -> float:
 
 @njit(cache=True)
 def _predict(x: np.ndarray, p: np.ndarray, n: int, ds_r: float, ds_l: float, b: float, q_r: float,
-             q_l: float) -> None:
-    """In place: pose mean, pose block ``F P F^T + G Q G^T`` and pose-map rows ``F P_pm`` of the first n entries."""
+             q_l: float, oc: bool, lin: np.ndarray) -> None:
+    """In place: pose mean, pose block ``F P F^T + G Q G^T`` and pose-map rows ``F P_pm`` of the first n entries.
+    With ``oc`` the heading column of ``F`` is ``J (p' - lin)`` instead of ``J (p' - p)`` (``lin``: the position of
+    the previous prediction, the observability-constrained rule, module docstring) and ``lin`` becomes ``p'``."""
     pose = x[:3].copy()
     new = np.empty(3)
     fx = np.empty((3, 3))
     fu = np.empty((3, 2))
     _motion(pose, ds_r, ds_l, b, new, fx, fu)
+    if oc:
+        fx[0, 2] = -(new[1] - lin[1])
+        fx[1, 2] = new[0] - lin[0]
+        lin[0], lin[1] = new[0], new[1]
     x[0], x[1], x[2] = new[0], new[1], _wrap(new[2])
     # rows 0..2 of F P (F acts on the pose rows only)
     rows = np.zeros((3, n))
@@ -245,15 +270,39 @@ def _predict(x: np.ndarray, p: np.ndarray, n: int, ds_r: float, ds_l: float, b: 
 
 
 @njit(cache=True)
+def _project_out(hv: np.ndarray, lin: np.ndarray, nl: np.ndarray) -> None:
+    """In place: ``h <- h - (h N) (N^T N)^-1 N^T``, the smallest change of the 7 non-zero entries of a bearing's
+    Jacobian row that makes it annihilate the unobservable directions ``N`` (7, 3) of the pose and of this landmark
+    (columns: world x, world y, rotation about the world origin; module docstring)."""
+    nn = np.zeros((7, 3))
+    nn[0, 0] = 1.0
+    nn[1, 1] = 1.0
+    nn[0, 2] = -lin[1]
+    nn[1, 2] = lin[0]
+    nn[2, 2] = 1.0
+    nn[3, 0] = 1.0
+    nn[4, 1] = 1.0
+    nn[3, 2] = nl[0]
+    nn[4, 2] = nl[1]
+    nn[5, 2] = 1.0
+    hn = nn.T @ hv
+    coef = np.linalg.solve(nn.T @ nn, hn)
+    hv -= nn @ coef
+
+
+@njit(cache=True)
 def _update(x: np.ndarray, p: np.ndarray, n: int, i0: int, z: float, r: float, dx: float, dy: float,
-            gate2: float, out: np.ndarray) -> bool:
+            gate2: float, out: np.ndarray, oc: bool, lin: np.ndarray, nl: np.ndarray) -> bool:
     """Gated scalar bearing update in place (the Joseph form's scalar expansion, see the module docstring).
-    ``out`` = (innovation, S, NIS). False when rejected."""
+    ``out`` = (innovation, S, NIS). False when rejected. With ``oc`` the Jacobian row is first projected
+    (:func:`_project_out`; ``lin`` the pose's linearisation position, ``nl`` (2,) this landmark's rotation column)."""
     hp = np.empty(3)
     hl = np.empty(4)
     zhat = _bearing(x, i0, dx, dy, hp, hl)
     idx = np.array([0, 1, 2, i0, i0 + 1, i0 + 2, i0 + 3])
     hv = np.concatenate((hp, hl))
+    if oc:
+        _project_out(hv, lin, nl)
     # ph = P H^T (n,)
     ph = np.zeros(n)
     for j in range(7):
@@ -323,10 +372,21 @@ def _initialise(x: np.ndarray, p: np.ndarray, n: int, i0: int, z: float, r: floa
 
 
 @njit(cache=True)
+def _initial_rotation_column(x: np.ndarray, dx: float, dy: float, lin: np.ndarray, nl: np.ndarray) -> None:
+    """``nl`` (2,): the anchor rows of the rotation column of a landmark initialised now, ``J_init`` applied to the
+    pose's rotation column ``(-lin_y, lin_x, 1)`` (the phi row is 1, the rho row 0)."""
+    ct, st = math.cos(x[2]), math.sin(x[2])
+    nl[0] = -lin[1] - dx * st - dy * ct
+    nl[1] = lin[0] + dx * ct - dy * st
+
+
+@njit(cache=True)
 def _update_many(x: np.ndarray, p: np.ndarray, seen: np.ndarray, visible: np.ndarray, z: np.ndarray, r: np.ndarray,
-                 dx: float, dy: float, gate2: float, rho0: float, var_rho: float, out: np.ndarray) -> int:
+                 dx: float, dy: float, gate2: float, rho0: float, var_rho: float, out: np.ndarray, oc: bool,
+                 lin: np.ndarray, nls: np.ndarray) -> int:
     """Process the bearings ``z`` (variances ``r``) of the landmarks flagged ``visible``, in id order: initialise the
-    unseen ones, gate and update the others. Returns the number rejected by the gate."""
+    unseen ones, gate and update the others. Returns the number rejected by the gate. ``oc``, ``lin`` and ``nls``
+    (N, 2) (the landmarks' rotation columns): the observability-constrained variant (:func:`_update`)."""
     n = x.shape[0]
     rejected = 0
     for i in range(seen.shape[0]):
@@ -334,9 +394,11 @@ def _update_many(x: np.ndarray, p: np.ndarray, seen: np.ndarray, visible: np.nda
             continue
         i0 = 3 + 4 * i
         if not seen[i]:
+            if oc:
+                _initial_rotation_column(x, dx, dy, lin, nls[i])
             _initialise(x, p, n, i0, z[i], r[i], dx, dy, rho0, var_rho)
             seen[i] = True
-        elif not _update(x, p, n, i0, z[i], r[i], dx, dy, gate2, out):
+        elif not _update(x, p, n, i0, z[i], r[i], dx, dy, gate2, out, oc, lin, nls[i]):
             rejected += 1
     return rejected
 
@@ -412,6 +474,9 @@ class EKFSLAM:
         gate_probability: the gate ``g^2`` is the chi-square(1) quantile of this probability (0.99: g = 2.58).
         min_range: the closest distance (m) at which a landmark is expected when first seen: the prior is
             ``rho_0 = sigma_rho = 1 / (3 min_range)`` (``rho_0 + 2 sigma_rho = 1 / min_range``).
+        observability_constrained: False (default): the standard EKF, its Jacobians at the latest estimates;
+            True: the observability-constrained EKF (OC-EKF, module docstring), whose linearised model keeps the
+            three unobservable directions of SLAM unobservable and so does not become overconfident.
 
     Attributes:
         state: (3 + 4N,) internal state (module docstring); covariance: (3 + 4N, 3 + 4N).
@@ -421,7 +486,8 @@ class EKFSLAM:
 
     def __init__(self, n_landmarks: int, half_axle: float, wheel_noise: float = 0.02,
                  wheel_noise_floor: float = 1e-4, camera_offset: tuple[float, float] = (0.0, 0.0),
-                 gate_probability: float = 0.99, min_range: float = 0.6) -> None:
+                 gate_probability: float = 0.99, min_range: float = 0.6,
+                 observability_constrained: bool = False) -> None:
         if isinstance(n_landmarks, bool) or not isinstance(n_landmarks, (int, np.integer)) or n_landmarks < 1:
             raise ValueError(f"n_landmarks must be a positive integer, got {n_landmarks!r}")
         self.n_landmarks = int(n_landmarks)
@@ -439,6 +505,13 @@ class EKFSLAM:
         self.min_range = check_positive("min_range", min_range)
         self.rho0 = 1.0 / (3.0 * self.min_range)
         self.sigma_rho = self.rho0
+        if not isinstance(observability_constrained, (bool, np.bool_)):
+            raise ValueError(f"observability_constrained must be True or False, got {observability_constrained!r}")
+        self.observability_constrained = bool(observability_constrained)
+        # OC-EKF: the position at which the pose's rotation column of the unobservable subspace is taken (the last
+        # prediction's), and each landmark's anchor rows of that column (fixed when the landmark is initialised)
+        self._lin = np.zeros(2)
+        self._nl = np.zeros((n_landmarks, 2))
         n = POSE_DIM + LANDMARK_DIM * self.n_landmarks
         self.dim = n
         self._x = np.zeros(n)
@@ -478,6 +551,8 @@ class EKFSLAM:
         self._x[:3] = as_array("pose", pose, (3,))
         if pose_covariance is not None:
             self._p[:3, :3] = as_array("pose_covariance", pose_covariance, (3, 3))
+        self._lin[:] = self._x[:2]
+        self._nl[:] = 0.0
         self.initialised[:] = False
         self.last_innovation = (float("nan"), float("nan"), float("nan"))
 
@@ -489,7 +564,7 @@ class EKFSLAM:
     def _predict(self, ds_r: float, ds_l: float) -> None:
         k, s0 = self.wheel_noise, self.wheel_noise_floor
         _predict(self._x, self._p, self.dim, ds_r, ds_l, self.half_axle, s0 * s0 + (k * ds_r) ** 2,
-                 s0 * s0 + (k * ds_l) ** 2)
+                 s0 * s0 + (k * ds_l) ** 2, self.observability_constrained, self._lin)
 
     def update(self, landmark: int, z: float, variance: float) -> str:
         """Process the bearing ``z`` (rad) of marker ``landmark`` with variance ``variance`` (rad^2).
@@ -510,11 +585,14 @@ class EKFSLAM:
         i0 = POSE_DIM + LANDMARK_DIM * i
         dx, dy = self.camera_offset
         if not self.initialised[i]:
+            if self.observability_constrained:
+                _initial_rotation_column(self._x, dx, dy, self._lin, self._nl[i])
             _initialise(self._x, self._p, self.dim, i0, z, r, dx, dy, self.rho0, self.sigma_rho**2)
             self.initialised[i] = True
             self.last_innovation = (0.0, r, 0.0)
             return "initialised"
-        ok = _update(self._x, self._p, self.dim, i0, z, r, dx, dy, self.gate2, self._out)
+        ok = _update(self._x, self._p, self.dim, i0, z, r, dx, dy, self.gate2, self._out,
+                     self.observability_constrained, self._lin, self._nl[i])
         self.last_innovation = (float(self._out[0]), float(self._out[1]), float(self._out[2]))
         return "updated" if ok else "rejected"
 
@@ -524,7 +602,8 @@ class EKFSLAM:
         number of bearings the gate rejected."""
         dx, dy = self.camera_offset
         return int(_update_many(self._x, self._p, self.initialised, visible, z, variances, dx, dy, self.gate2,
-                                self.rho0, self.sigma_rho**2, self._out))
+                                self.rho0, self.sigma_rho**2, self._out, self.observability_constrained, self._lin,
+                                self._nl))
 
     def predicted_bearing(self, landmark: int) -> tuple[float, np.ndarray]:
         """The predicted bearing of an initialised landmark and the row H (3 + 4N,) of its measurement Jacobian."""
@@ -535,6 +614,22 @@ class EKFSLAM:
         h[:3] = hp
         h[i0:i0 + 4] = hl
         return beta, h
+
+    def unobservable_directions(self) -> np.ndarray:
+        """``N`` (3 + 4N, 3): the unobservable directions (world x, world y, rotation about the world origin) of the
+        linearised model (module docstring). OC-EKF: the rotation column at the last prediction's position and at
+        each landmark's initialisation (the directions its Jacobians keep unobservable); standard EKF: at the
+        current estimate (pose and anchors). Rows of landmarks not yet seen are 0."""
+        n = np.zeros((self.dim, 3))
+        oc = self.observability_constrained
+        lx, ly = (self._lin if oc else self._x[:2])
+        n[0, 0] = n[1, 1] = n[2, 2] = 1.0
+        n[0, 2], n[1, 2] = -ly, lx
+        for i in np.flatnonzero(self.initialised):
+            i0 = POSE_DIM + LANDMARK_DIM * i
+            n[i0, 0] = n[i0 + 1, 1] = n[i0 + 2, 2] = 1.0
+            n[i0, 2], n[i0 + 1, 2] = self._nl[i] if oc else (-self._x[i0 + 1], self._x[i0])
+        return n
 
     def landmark_points(self) -> np.ndarray:
         """(N, 2) Euclidean landmark estimates (NaN for landmarks not yet seen)."""
