@@ -202,3 +202,53 @@ def test_no_step_without_a_collision_costs_more_than_the_collision_charge_counts
                 break
     assert -worst <= lowest < 0.0
     env.close()
+
+
+def test_slam_filter_changes_the_estimate_only_and_its_default_is_v0() -> None:
+    """``slam_filter`` picks the filter: the default is the standard EKF (v0, bit for bit the same trajectory as
+    ``slam_filter="ekf"``); ``"oc-ekf"`` changes the estimate, never the simulated robot under the same actions."""
+    runs = {}
+    for kwargs in ({}, {"slam_filter": "ekf"}, {"slam_filter": "oc-ekf"}):
+        env = gym.make(ENV_ID, **kwargs)
+        _, info = env.reset(seed=11)
+        rows = []
+        for _ in range(40):
+            obs, reward, _, _, info = env.step(_weave(info["time"]))
+            rows.append(np.concatenate([obs, [reward], info["true_value"], info["estimate"]]))
+        runs[kwargs.get("slam_filter", "default")] = (np.array(rows), info)
+        env.close()
+    np.testing.assert_array_equal(runs["default"][0], runs["ekf"][0])
+    n = 3 + 2 * 8
+    truth = slice(-2 * n, -n)
+    np.testing.assert_array_equal(runs["oc-ekf"][0][:, truth], runs["ekf"][0][:, truth])
+    assert np.abs(runs["oc-ekf"][1]["estimate"] - runs["ekf"][1]["estimate"]).max() > 1e-6
+    assert gym.make(ENV_ID).unwrapped.ekf.observability_constrained is False
+    with pytest.raises(ValueError, match="slam_filter"):
+        gym.make(ENV_ID, slam_filter="fej")
+    with pytest.raises(ValueError, match="run_to_time_limit must be True or False"):
+        gym.make(ENV_ID, run_to_time_limit=1)
+
+
+def test_run_to_time_limit_reports_success_and_collision_without_ending() -> None:
+    landmarks = np.array([[1.0, 0.0], [3.0, 2.0], [4.0, -2.0], [5.0, 2.0], [2.0, -2.0], [6.0, -2.5], [1.5, 2.5],
+                          [3.5, -0.9]])
+    env = gym.make(ENV_ID, run_to_time_limit=True)
+    _, info = env.reset(seed=0, options={"landmarks": landmarks, "pose": [0.0, 0.0, 0.0], "goal": [6.0, 0.0]})
+    collided = steps = 0
+    truncated = False
+    while not truncated:  # straight through the post at 1 m, then on to the time limit
+        _, reward, terminated, truncated, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
+        steps += 1
+        assert not terminated
+        collided += info["collision"]
+        if info["collision"]:
+            assert info["reward_terms"]["collision"] < -50.0
+    assert collided > 0 and steps == 300
+    _, info = env.reset(seed=0, options={"landmarks": landmarks, "pose": [0.0, 0.0, 0.0], "goal": [0.5, 0.0]})
+    successes = 0
+    for _ in range(40):  # 1 m at 0.25 m/s: through the goal at 0.5 m and 0.5 m past it
+        _, _, terminated, _, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
+        assert not terminated
+        successes += info["is_success"]
+    assert successes > 0 and not info["is_success"]  # it drove through the goal and on
+    env.close()

@@ -37,10 +37,14 @@ from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
 from vsenvs.sim.diffdrive import DiffDriveRobot
 
-__all__ = ["ActiveSLAMEnv", "ROBOTS", "LANDMARK_COLOURS", "UNSEEN_STD"]
+__all__ = ["ActiveSLAMEnv", "ROBOTS", "LANDMARK_COLOURS", "UNSEEN_STD", "SLAM_FILTERS"]
 
 #: The robot of this environment: the differential-drive base.
 ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
+
+#: The EKF-SLAM variants of ``slam_filter``: ``"ekf"`` (v0: Jacobians at the latest estimates) and ``"oc-ekf"`` (the
+#: observability-constrained EKF of Huang, Mourikis & Roumeliotis 2010 / Hesch et al. 2014: consistent).
+SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf")
 
 #: Standard deviation (m) that info["estimate_covariance"] gives to a landmark not yet seen.
 UNSEEN_STD = 1000.0
@@ -215,15 +219,20 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     ## Episode end
 
     Terminated with success when the true distance to the goal is below ``goal_tolerance`` (0.3 m), with failure
-    on a collision; truncated at the time limit (300 steps of 0.1 s).
+    on a collision; truncated at the time limit (300 steps of 0.1 s). With ``run_to_time_limit=True`` neither ends
+    the episode (``info["is_success"]``, ``info["collision"]`` and the collision term are still reported each step):
+    for studies of the estimator over the whole time limit (``tools/slam_nees.py``), not for training.
 
     ## Arguments
 
     ``robot="diffdrive"`` (the only one), ``n_landmarks=8``, ``goal_distance=6.0`` (m), ``odometry_noise=0.05``,
     ``pixel_noise=1.0`` (px), ``max_range=5.0`` (m), ``robot_radius=0.4`` (m), ``goal_tolerance=0.3`` (m),
     ``dt=0.1``, ``max_linear_velocity=0.5``, ``max_angular_velocity=1.0``, ``measurement="projection"`` (``"image"``
-    is not implemented for this environment and raises), ``control_mode="kinematic"`` (the only one), and the common
-    ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``.
+    is not implemented for this environment and raises), ``control_mode="kinematic"`` (the only one),
+    ``slam_filter="ekf"`` (one of :data:`SLAM_FILTERS`: ``"ekf"``, the standard EKF-SLAM of v0, whose pose NEES
+    grows above its chi-square band under the closed-loop baselines; ``"oc-ekf"``, the observability-constrained
+    EKF of ``vsenvs.estimators.ekf_slam``, docs/maths.md#ekf-slam-consistency), ``run_to_time_limit=False``
+    (Episode end), and the common ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``.
 
     ``info`` holds, besides the common keys, ``estimate`` and ``true_value`` (3 + 2N,) in the state order
     ``(x, y, theta, m_1x, m_1y, ..., m_Nx, m_Ny)`` (world frame; m, rad), ``estimate_covariance``
@@ -261,8 +270,12 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                  camera: PinholeCamera | dict | None = None, max_linear_velocity: float = 0.5,
                  max_angular_velocity: float = 1.0, reward_weights: dict[str, float] | None = None,
                  render_mode: str | None = None, image_size: tuple[int, int] = (84, 84),
-                 control_mode: str = "kinematic") -> None:
+                 control_mode: str = "kinematic", slam_filter: str = "ekf", run_to_time_limit: bool = False) -> None:
         super().__init__()
+        self.slam_filter = check_choice("slam_filter", slam_filter, SLAM_FILTERS)
+        if not isinstance(run_to_time_limit, (bool, np.bool_)):
+            raise ValueError(f"run_to_time_limit must be True or False, got {run_to_time_limit!r}")
+        self.run_to_time_limit = bool(run_to_time_limit)
         self.robot_name = check_choice("robot", robot, ROBOTS)
         self.control_mode = check_choice("control_mode", control_mode, CONTROL_MODES)
         if self.control_mode != "kinematic":
@@ -316,7 +329,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         self.bearing_variance = sigma * sigma
         self.ekf = EKFSLAM(self.n_landmarks, self.robot.half_axle, wheel_noise=self.odometry_noise,
                            wheel_noise_floor=0.0 if self.odometry_noise > 0 else 1e-5,
-                           camera_offset=self.camera_offset, min_range=0.6)
+                           camera_offset=self.camera_offset, min_range=0.6,
+                           observability_constrained=self.slam_filter == "oc-ekf")
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         n = self.n_landmarks
@@ -440,7 +454,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         reward = float(sum(terms.values()))
         success = dist < self.goal_tolerance and not collision
         info = self._info(meas, terms, success, collision, errors)
-        return self._observation(meas), reward, bool(success or collision), False, info
+        terminated = bool(success or collision) and not self.run_to_time_limit
+        return self._observation(meas), reward, terminated, False, info
 
     def _worst_step_cost(self) -> float:
         """The largest cost of one step without a collision: task capped at TASK_CAP, estimation at 2, effort at w_u."""
