@@ -276,6 +276,48 @@ def test_oc_ekf_bearing_row_annihilates_the_unobservable_directions() -> None:
     assert abs(h @ n[:, 2]) > 1e-6
 
 
+def _after_parallax(divided_difference: bool, min_range: float = 0.6) -> EKFSLAM:
+    """A filter that saw landmark 0 at the start and drove 0.6 m across its ray (its depth still poorly known)."""
+    ekf = EKFSLAM(1, B, wheel_noise=0.05, camera_offset=OFFSET, min_range=min_range,
+                  divided_difference=divided_difference)
+    ekf.reset(np.zeros(3), 1e-6 * np.eye(3))
+    ekf.update(0, 0.6, 1e-5)
+    for _ in range(6):
+        ekf.predict(np.array([0.1, 0.1]))
+    return ekf
+
+
+def test_divided_difference_update_predicts_the_bearing_spread_that_the_ekf_misses() -> None:
+    """The innovation variance S - r of the DD2 update against the variance of the bearing over samples of the
+    7 entries it depends on (Gaussian with the filter's mean and covariance): the EKF's H P H^T misses the curvature
+    of the bearing in the poorly known inverse depth, DD2 accounts for it."""
+    rng = np.random.default_rng(0)
+    spread = {}
+    for dd in (False, True):
+        ekf = _after_parallax(dd)
+        idx = [0, 1, 2, 3, 4, 5, 6]
+        mean, cov = ekf.state[idx], ekf.covariance[np.ix_(idx, idx)]
+        beta, _ = ekf.predicted_bearing(0)
+        assert ekf.update(0, beta, 1e-5) == "updated"
+        spread[dd] = ekf.last_innovation[1] - 1e-5
+    samples = rng.multivariate_normal(mean, cov, size=20000, method="eigh")
+    betas = np.array([bearing(q[:3], q[3:], OFFSET)[0] for q in samples])
+    truth = np.var(wrap_angle(betas - beta))
+    assert abs(spread[True] - truth) < 0.1 * truth, (spread, truth)
+    assert spread[False] < 0.9 * truth and abs(spread[True] - truth) < 0.5 * abs(spread[False] - truth), (spread, truth)
+
+
+def test_divided_difference_update_is_the_ekf_for_a_nearly_linear_bearing() -> None:
+    """With a landmark at a tiny inverse depth (min_range 10 km: rho_0 = sigma_rho = 3.3e-5 1/m) the bearing is
+    linear over the covariance and the DD2 update equals the EKF's."""
+    a, b = _after_parallax(False, 1e4), _after_parallax(True, 1e4)
+    for ekf in (a, b):
+        assert ekf.update(0, ekf.predicted_bearing(0)[0] + 0.003, 1e-5) == "updated"
+    assert b.last_innovation[1] == pytest.approx(a.last_innovation[1], rel=1e-6)
+    np.testing.assert_allclose(b.state, a.state, rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(b.covariance, a.covariance, rtol=1e-6, atol=1e-15)
+
+
 def test_bad_arguments_raise() -> None:
     with pytest.raises(ValueError, match="n_landmarks"):
         EKFSLAM(0, B)
@@ -287,6 +329,8 @@ def test_bad_arguments_raise() -> None:
         EKFSLAM(2, B, min_range=0.0)
     with pytest.raises(ValueError, match="observability_constrained must be True or False, got 'yes'"):
         EKFSLAM(2, B, observability_constrained="yes")
+    with pytest.raises(ValueError, match="divided_difference must be True or False"):
+        EKFSLAM(2, B, divided_difference=1)
     ekf = EKFSLAM(2, B)
     ekf.reset(np.zeros(3))
     with pytest.raises(ValueError, match="landmark"):

@@ -42,9 +42,10 @@ __all__ = ["ActiveSLAMEnv", "ROBOTS", "LANDMARK_COLOURS", "UNSEEN_STD", "SLAM_FI
 #: The robot of this environment: the differential-drive base.
 ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
 
-#: The EKF-SLAM variants of ``slam_filter``: ``"ekf"`` (v0: Jacobians at the latest estimates) and ``"oc-ekf"`` (the
-#: observability-constrained EKF of Huang, Mourikis & Roumeliotis 2010 / Hesch et al. 2014: consistent).
-SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf")
+#: The EKF-SLAM variants of ``slam_filter`` (vsenvs.estimators.ekf_slam): ``"ekf"`` (v0: Jacobians at the latest
+#: estimates), ``"oc-ekf"`` (the observability-constrained EKF of Huang, Mourikis & Roumeliotis 2010, Hesch et al.
+#: 2014) and ``"dd-ekf"`` (the bearing update by second-order divided differences, Nørgaard, Poulsen & Ravn 2000).
+SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf")
 
 #: Standard deviation (m) that info["estimate_covariance"] gives to a landmark not yet seen.
 UNSEEN_STD = 1000.0
@@ -231,7 +232,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     is not implemented for this environment and raises), ``control_mode="kinematic"`` (the only one),
     ``slam_filter="ekf"`` (one of :data:`SLAM_FILTERS`: ``"ekf"``, the standard EKF-SLAM of v0, whose pose NEES
     grows above its chi-square band under the closed-loop baselines; ``"oc-ekf"``, the observability-constrained
-    EKF of ``vsenvs.estimators.ekf_slam``, docs/maths.md#ekf-slam-consistency), ``run_to_time_limit=False``
+    EKF; ``"dd-ekf"``, the second-order divided-difference bearing update; see ``vsenvs.estimators.ekf_slam`` and
+    docs/maths.md#ekf-slam-consistency for what each achieves), ``run_to_time_limit=False``
     (Episode end), and the common ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``.
 
     ``info`` holds, besides the common keys, ``estimate`` and ``true_value`` (3 + 2N,) in the state order
@@ -330,7 +332,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         self.ekf = EKFSLAM(self.n_landmarks, self.robot.half_axle, wheel_noise=self.odometry_noise,
                            wheel_noise_floor=0.0 if self.odometry_noise > 0 else 1e-5,
                            camera_offset=self.camera_offset, min_range=0.6,
-                           observability_constrained=self.slam_filter == "oc-ekf")
+                           observability_constrained=self.slam_filter == "oc-ekf",
+                           divided_difference=self.slam_filter == "dd-ekf")
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         n = self.n_landmarks

@@ -68,6 +68,18 @@ that makes ``H N = 0``. The predicted bearing, the innovation and the noise Jaco
 estimates. Consequence, tested: adding any covariance ``N C N^T`` along the unobservable directions to the prior
 adds exactly ``N C N^T`` to every later covariance and changes no estimate.
 
+Linearisation error (``divided_difference=True``, the DD2 update). A bearing of a landmark whose inverse depth is
+still poorly known is far from linear over the covariance (``D`` is bilinear in ``rho`` and the camera position,
+and the bearing of a close landmark curves with the position), while the bearing noise is small (1 px at f = 416 px:
+2.4 mrad): the second-order terms exceed the noise, which the EKF ignores. The second-order divided-difference filter
+of Nørgaard, Poulsen & Ravn ("New developments in state estimation for nonlinear systems", Automatica 36(11), 2000)
+replaces the Taylor expansion by Stirling's interpolation over the covariance: with ``P7 = V diag(lambda) V^T`` the
+covariance of the 7 entries the bearing depends on and ``z_+-j`` the bearings at ``X +- h sqrt(lambda_j) v_j``
+(``h^2 = 3``, the Gaussian's kurtosis), the Jacobian row is ``sum_j v_j^T (z_+j - z_-j) / (2 h sqrt(lambda_j))``,
+the prediction ``h(X) + sum_j (z_+j + z_-j - 2 h(X)) / (2 h^2)`` and ``S = H P H^T + r +
+(h^2 - 1) / (4 h^4) sum_j (z_+j + z_-j - 2 h(X))^2``; the gain and the (Joseph-expanded) covariance update are the
+EKF's with that row and S. For a linear bearing it is the EKF exactly.
+
 Initialisation (undelayed, from one bearing, Civera et al. 2008): ``(x0, y0) = c``, ``phi = theta + beta``,
 ``rho = rho_0`` with std ``sigma_rho``; by default ``rho_0 = sigma_rho = 1 / (3 min_range)``, so that the prior's
 two-sigma interval spans from ``min_range`` to infinity (rho = 0 one sigma below the mean), as Civera et al. choose
@@ -291,16 +303,66 @@ def _project_out(hv: np.ndarray, lin: np.ndarray, nl: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _divided_difference(x: np.ndarray, p: np.ndarray, i0: int, dx: float, dy: float, z0: float,
+                        hv: np.ndarray) -> tuple[float, float]:
+    """The second-order divided-difference (DD2) quantities of a bearing (Nørgaard, Poulsen & Ravn 2000; module
+    docstring). ``z0``: the bearing at the estimate. Fills ``hv`` (7,) with the Jacobian by central differences
+    along the eigenvectors ``v_j`` of the covariance ``P7`` of the 7 entries the bearing depends on, with steps
+    ``h sqrt(lambda_j)``, ``h^2 = 3`` (``sum_j v_j (z_+j - z_-j) / (2 h sqrt(lambda_j))``; zero eigenvalues skipped);
+    returns the predicted bearing ``z0 + sum_j (z_+j + z_-j - 2 z0) / (2 h^2)`` and the variance of the second-order
+    term ``(h^2 - 1) / (4 h^4) sum_j (z_+j + z_-j - 2 z0)^2`` (>= 0), added to ``r``. The bearings of the points
+    are unwrapped around ``z0``."""
+    idx = np.array([0, 1, 2, i0, i0 + 1, i0 + 2, i0 + 3])
+    p7 = np.empty((7, 7))
+    for a in range(7):
+        for b in range(7):
+            p7[a, b] = p[idx[a], idx[b]]
+    lam, vec = np.linalg.eigh(p7)
+    h = math.sqrt(3.0)
+    loc = np.empty(7)
+    mean = np.empty(7)
+    for a in range(7):
+        mean[a] = x[idx[a]]
+    hp = np.empty(3)
+    hl = np.empty(4)
+    hv[:] = 0.0
+    first = 0.0
+    second = 0.0
+    zsum = 0.0
+    for j in range(7):
+        if lam[j] <= 1e-14 * max(lam[6], 1e-300):
+            continue
+        step = h * math.sqrt(lam[j])
+        for a in range(7):
+            loc[a] = mean[a] + step * vec[a, j]
+        zp = z0 + _wrap(_bearing(loc, 3, dx, dy, hp, hl) - z0)
+        for a in range(7):
+            loc[a] = mean[a] - step * vec[a, j]
+        zm = z0 + _wrap(_bearing(loc, 3, dx, dy, hp, hl) - z0)
+        dz = (zp - zm) / (2.0 * step)
+        for a in range(7):
+            hv[a] += vec[a, j] * dz
+        first += (zp - zm) ** 2
+        second += (zp + zm - 2.0 * z0) ** 2
+        zsum += zp + zm - 2.0 * z0
+    zhat = z0 + zsum / (2.0 * h * h)
+    return zhat, (h * h - 1.0) / (4.0 * h**4) * second
+
+
+@njit(cache=True)
 def _update(x: np.ndarray, p: np.ndarray, n: int, i0: int, z: float, r: float, dx: float, dy: float,
-            gate2: float, out: np.ndarray, oc: bool, lin: np.ndarray, nl: np.ndarray) -> bool:
+            gate2: float, out: np.ndarray, oc: bool, lin: np.ndarray, nl: np.ndarray, dd: bool) -> bool:
     """Gated scalar bearing update in place (the Joseph form's scalar expansion, see the module docstring).
     ``out`` = (innovation, S, NIS). False when rejected. With ``oc`` the Jacobian row is first projected
-    (:func:`_project_out`; ``lin`` the pose's linearisation position, ``nl`` (2,) this landmark's rotation column)."""
+    (:func:`_project_out`; ``lin`` the pose's linearisation position, ``nl`` (2,) this landmark's rotation column);
+    with ``dd`` the row, the prediction and an added variance come from :func:`_divided_difference`."""
     hp = np.empty(3)
     hl = np.empty(4)
     zhat = _bearing(x, i0, dx, dy, hp, hl)
     idx = np.array([0, 1, 2, i0, i0 + 1, i0 + 2, i0 + 3])
     hv = np.concatenate((hp, hl))
+    if dd:
+        zhat, var = _divided_difference(x, p, i0, dx, dy, zhat, hv)
     if oc:
         _project_out(hv, lin, nl)
     # ph = P H^T (n,)
@@ -313,6 +375,8 @@ def _update(x: np.ndarray, p: np.ndarray, n: int, i0: int, z: float, r: float, d
     s = r
     for j in range(7):
         s += hv[j] * ph[idx[j]]
+    if dd:
+        s += var
     nu = _wrap(z - zhat)
     out[0] = nu
     out[1] = s
@@ -383,7 +447,7 @@ def _initial_rotation_column(x: np.ndarray, dx: float, dy: float, lin: np.ndarra
 @njit(cache=True)
 def _update_many(x: np.ndarray, p: np.ndarray, seen: np.ndarray, visible: np.ndarray, z: np.ndarray, r: np.ndarray,
                  dx: float, dy: float, gate2: float, rho0: float, var_rho: float, out: np.ndarray, oc: bool,
-                 lin: np.ndarray, nls: np.ndarray) -> int:
+                 lin: np.ndarray, nls: np.ndarray, dd: bool) -> int:
     """Process the bearings ``z`` (variances ``r``) of the landmarks flagged ``visible``, in id order: initialise the
     unseen ones, gate and update the others. Returns the number rejected by the gate. ``oc``, ``lin`` and ``nls``
     (N, 2) (the landmarks' rotation columns): the observability-constrained variant (:func:`_update`)."""
@@ -398,7 +462,7 @@ def _update_many(x: np.ndarray, p: np.ndarray, seen: np.ndarray, visible: np.nda
                 _initial_rotation_column(x, dx, dy, lin, nls[i])
             _initialise(x, p, n, i0, z[i], r[i], dx, dy, rho0, var_rho)
             seen[i] = True
-        elif not _update(x, p, n, i0, z[i], r[i], dx, dy, gate2, out, oc, lin, nls[i]):
+        elif not _update(x, p, n, i0, z[i], r[i], dx, dy, gate2, out, oc, lin, nls[i], dd):
             rejected += 1
     return rejected
 
@@ -476,7 +540,10 @@ class EKFSLAM:
             ``rho_0 = sigma_rho = 1 / (3 min_range)`` (``rho_0 + 2 sigma_rho = 1 / min_range``).
         observability_constrained: False (default): the standard EKF, its Jacobians at the latest estimates;
             True: the observability-constrained EKF (OC-EKF, module docstring), whose linearised model keeps the
-            three unobservable directions of SLAM unobservable and so does not become overconfident.
+            three unobservable directions of SLAM unobservable.
+        divided_difference: False (default): the bearing update linearised at the estimate; True: the
+            second-order divided-difference update (DD2, module docstring), which accounts for the curvature of the
+            bearing over the covariance (the linearisation error of the poorly known inverse depths).
 
     Attributes:
         state: (3 + 4N,) internal state (module docstring); covariance: (3 + 4N, 3 + 4N).
@@ -487,7 +554,7 @@ class EKFSLAM:
     def __init__(self, n_landmarks: int, half_axle: float, wheel_noise: float = 0.02,
                  wheel_noise_floor: float = 1e-4, camera_offset: tuple[float, float] = (0.0, 0.0),
                  gate_probability: float = 0.99, min_range: float = 0.6,
-                 observability_constrained: bool = False) -> None:
+                 observability_constrained: bool = False, divided_difference: bool = False) -> None:
         if isinstance(n_landmarks, bool) or not isinstance(n_landmarks, (int, np.integer)) or n_landmarks < 1:
             raise ValueError(f"n_landmarks must be a positive integer, got {n_landmarks!r}")
         self.n_landmarks = int(n_landmarks)
@@ -508,6 +575,9 @@ class EKFSLAM:
         if not isinstance(observability_constrained, (bool, np.bool_)):
             raise ValueError(f"observability_constrained must be True or False, got {observability_constrained!r}")
         self.observability_constrained = bool(observability_constrained)
+        if not isinstance(divided_difference, (bool, np.bool_)):
+            raise ValueError(f"divided_difference must be True or False, got {divided_difference!r}")
+        self.divided_difference = bool(divided_difference)
         # OC-EKF: the position at which the pose's rotation column of the unobservable subspace is taken (the last
         # prediction's), and each landmark's anchor rows of that column (fixed when the landmark is initialised)
         self._lin = np.zeros(2)
@@ -592,7 +662,7 @@ class EKFSLAM:
             self.last_innovation = (0.0, r, 0.0)
             return "initialised"
         ok = _update(self._x, self._p, self.dim, i0, z, r, dx, dy, self.gate2, self._out,
-                     self.observability_constrained, self._lin, self._nl[i])
+                     self.observability_constrained, self._lin, self._nl[i], self.divided_difference)
         self.last_innovation = (float(self._out[0]), float(self._out[1]), float(self._out[2]))
         return "updated" if ok else "rejected"
 
@@ -603,7 +673,7 @@ class EKFSLAM:
         dx, dy = self.camera_offset
         return int(_update_many(self._x, self._p, self.initialised, visible, z, variances, dx, dy, self.gate2,
                                 self.rho0, self.sigma_rho**2, self._out, self.observability_constrained, self._lin,
-                                self._nl))
+                                self._nl, self.divided_difference))
 
     def predicted_bearing(self, landmark: int) -> tuple[float, np.ndarray]:
         """The predicted bearing of an initialised landmark and the row H (3 + 4N,) of its measurement Jacobian."""
