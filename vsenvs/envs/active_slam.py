@@ -220,9 +220,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     ## Episode end
 
     Terminated with success when the true distance to the goal is below ``goal_tolerance`` (0.3 m), with failure
-    on a collision; truncated at the time limit (300 steps of 0.1 s). With ``run_to_time_limit=True`` neither ends
-    the episode (``info["is_success"]``, ``info["collision"]`` and the collision term are still reported each step):
-    for studies of the estimator over the whole time limit (``tools/slam_nees.py``), not for training.
+    on a collision; truncated at the time limit (300 steps of 0.1 s).
 
     ## Arguments
 
@@ -233,8 +231,10 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     ``slam_filter="ekf"`` (one of :data:`SLAM_FILTERS`: ``"ekf"``, the standard EKF-SLAM of v0, whose pose NEES
     grows above its chi-square band under the closed-loop baselines; ``"oc-ekf"``, the observability-constrained
     EKF; ``"dd-ekf"``, the second-order divided-difference bearing update; see ``vsenvs.estimators.ekf_slam`` and
-    docs/maths.md#ekf-slam-consistency for what each achieves), ``run_to_time_limit=False``
-    (Episode end), and the common ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``.
+    docs/maths.md#ekf-slam-consistency for what each achieves), ``run_to_time_limit=False`` (True: neither success
+    nor a collision ends the episode, ``info["is_success"]``, ``info["collision"]`` and the collision term are still
+    reported each step; for studies of the estimator over the whole time limit, ``tools/slam_nees.py``, not for
+    training), and the common ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``.
 
     ``info`` holds, besides the common keys, ``estimate`` and ``true_value`` (3 + 2N,) in the state order
     ``(x, y, theta, m_1x, m_1y, ..., m_Nx, m_Ny)`` (world frame; m, rad), ``estimate_covariance``
