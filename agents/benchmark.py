@@ -93,6 +93,7 @@ from agents.envs import env_slug
 from agents.residual import parse_algo_spec
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
 from agents.train import EPISODE_LOG, TrainArgs, algo_slug, list_checkpoints, plan_run, resolve_config
+from vsenvs.registry import ids_of_version
 
 __all__ = [
     "suite_table",
@@ -312,7 +313,6 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
             kwargs, unparsable ``--seeds``, a non-positive count, an unreachable ``--address``, a missing ``--out``,
             an ``--out`` that holds something else (or a benchmark, without ``--resume``), or a folder in use.
     """
-    import vsenvs
 
     cfg = _load_config(args.config) if args.config else {}
     def get(name: str, default: Any) -> Any:
@@ -352,7 +352,8 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
             raise ValueError(f"--config {args.config!r}: grid must be a list of {{envs: [...], algos: [...]}}")
     pairs: list[tuple[str, str]] = []
     for block in blocks:
-        envs = parse_list(block["envs"], "--envs") if block.get("envs") is not None else list(vsenvs.ENV_IDS)
+        # a block without envs: the v0 suite (the committed run; the -v1 ids are named explicitly)
+        envs = parse_list(block["envs"], "--envs") if block.get("envs") is not None else list(ids_of_version(0))
         algos = parse_list(block.get("algos") or "ppo", "--algos")
         for env_id in envs:
             for algo in algos:

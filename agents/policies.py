@@ -248,19 +248,33 @@ class ResidualModelPolicy(ModelPolicy):
                              f"({recorded['path']}), not of {spec.residual!r}; use '{spec.name}+{name}:{spec.path}'")
         self.baseline = baselines.make_baseline(recorded["baseline"], env)
         self.scale = float(recorded["scale"])
+        self.gate = recorded["gate"]
+        self._gate = None
+        if self.gate == "error":
+            from agents.residual import ErrorGate
+
+            self._gate = ErrorGate()
+        self._started = False
 
     def reset(self, seed: int | None = None) -> None:
         self.baseline.reset(seed=seed)
+        self._started = False
 
     def act(self, observation: Any, info: dict[str, Any]) -> np.ndarray:
         from agents.residual import residual_action
 
         a_b, _ = self.baseline.predict(observation, info=info, deterministic=True)
-        return residual_action(a_b, super().act(observation, info), self.scale)
+        g = None
+        if self._gate is not None:  # the first act of an episode sees the reset's info: e_0
+            g = self._gate.value(info) if self._started else self._gate.start(info)
+            self._started = True
+        return residual_action(a_b, super().act(observation, info), self.scale, g)
 
     def describe(self) -> dict[str, Any]:
         out = super().describe()
         out.update({"residual": self.baseline.spec, "residual_scale": self.scale})
+        if self.gate != "none":
+            out["residual_gate"] = self.gate
         return out
 
 

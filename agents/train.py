@@ -38,7 +38,7 @@ import yaml
 from agents.config import add_dataclass_arguments, dataclass_from_namespace, load_hyperparams, merge_dicts
 from agents.envs import check_env_kwargs, env_slug
 from agents.policies import algo_class, load_model, load_vecnormalize, parse_policy_spec, vecnormalize_path
-from agents.residual import DEFAULT_SCALE, parse_algo_spec
+from agents.residual import DEFAULT_SCALE, check_gate, check_penalty, parse_algo_spec
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
 from vsenvs.registry import env_spec
 
@@ -133,6 +133,10 @@ class TrainConfig:
     source: str
     residual: str | None = None
     residual_scale: float | None = None
+    residual_gate: str | None = None
+    """"error" for the gated residual (agents/residual.py); None: the constant-authority residual."""
+    residual_penalty: float | None = None
+    """The gated residual's penalty weight (None: no penalty)."""
 
     @property
     def algo_spec(self) -> str:
@@ -146,8 +150,13 @@ class TrainConfig:
         return self.algo if self.residual is None else f"{self.algo}+{self.residual.split(':')[0]}"
 
     def as_yaml_data(self) -> dict[str, Any]:
-        """Plain data for ``yaml.safe_dump``."""
-        return _plain(dataclasses.asdict(self))
+        """Plain data for ``yaml.safe_dump`` (without the gated residual's keys when they are unset, so that the
+        config.yml of a run without them reads as before they existed)."""
+        data = _plain(dataclasses.asdict(self))
+        for key in ("residual_gate", "residual_penalty"):
+            if data[key] is None:
+                del data[key]
+        return data
 
 
 @dataclass
@@ -180,7 +189,8 @@ def _plain(x: Any) -> Any:
 
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu", "sigmoid")
 _SCHEDULE = re.compile(r"^lin_(?P<value>[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?)$")
-_SPECIAL = ("n_timesteps", "n_envs", "normalize", "env_kwargs", "policy", "policy_kwargs", "residual_scale")
+_SPECIAL = ("n_timesteps", "n_envs", "normalize", "env_kwargs", "policy", "policy_kwargs", "residual_scale",
+            "residual_gate", "residual_penalty")
 
 
 def _activation(name: Any) -> Any:
@@ -283,6 +293,11 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     scale = hp.pop("residual_scale", DEFAULT_SCALE)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
         raise ValueError(f"hyperparameter residual_scale must be a positive number, got {scale!r}")
+    gate = check_gate(hp.pop("residual_gate", "none"))
+    penalty = check_penalty(hp.pop("residual_penalty", 0.0))
+    if residual is None and (gate != "none" or penalty > 0.0):
+        raise ValueError(f"hyperparameters residual_gate / residual_penalty apply to a residual algorithm "
+                         f"'<algo>+<baseline>', got algo {args.algo!r}")
     normalize = hp.pop("normalize", False)
     if normalize is True:
         normalize = {}
@@ -319,7 +334,8 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     return TrainConfig(env=spec.id, algo=algo, n_timesteps=n_timesteps, n_envs=n_envs, seed=int(args.seed),
                        env_kwargs=dict(env_kwargs), normalize=None if normalize is None else dict(normalize),
                        policy=policy, policy_kwargs=dict(policy_kwargs), algo_kwargs=dict(hp), source=source,
-                       residual=residual, residual_scale=None if residual is None else float(scale))
+                       residual=residual, residual_scale=None if residual is None else float(scale),
+                       residual_gate=None if gate == "none" else gate, residual_penalty=penalty or None)
 
 
 def _algo_kwargs(config: TrainConfig, n_actions: int) -> dict[str, Any]:
@@ -443,7 +459,8 @@ def _make_env(config: TrainConfig) -> Any:
         from agents.residual import ResidualWrapper
 
         try:
-            env = ResidualWrapper(env, config.residual, float(config.residual_scale or DEFAULT_SCALE))
+            env = ResidualWrapper(env, config.residual, float(config.residual_scale or DEFAULT_SCALE),
+                                  **_residual_kwargs(config))
         except BaseException:
             env.close()
             raise
@@ -464,7 +481,18 @@ def _make_venv(config: TrainConfig, vec_env: str) -> Any:
 
     return make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, env_kwargs=dict(config.env_kwargs),
                         vec_env_cls=cls, wrapper_class=ResidualWrapper,
-                        wrapper_kwargs={"baseline": config.residual, "scale": float(config.residual_scale)})
+                        wrapper_kwargs={"baseline": config.residual, "scale": float(config.residual_scale),
+                                        **_residual_kwargs(config)})
+
+
+def _residual_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """The gated residual's arguments of :class:`agents.residual.ResidualWrapper` (none for the default residual)."""
+    out: dict[str, Any] = {}
+    if config.residual_gate is not None:
+        out["gate"] = config.residual_gate
+    if config.residual_penalty:
+        out["penalty"] = float(config.residual_penalty)
+    return out
 
 
 #: Per-episode training log of a run folder (written by :class:`EpisodeLog`): the learning curve.
@@ -610,6 +638,10 @@ def _build(plan: RunPlan) -> tuple[Any, Any]:
                                  verbose=args.verbose, **_algo_kwargs(config, n_actions))
             except (TypeError, AssertionError) as exc:
                 raise ValueError(f"hyperparameters of {config.algo} rejected: {exc}") from exc
+            if config.residual_gate is not None:  # the gated residual starts at zero (agents/residual.py)
+                from agents.residual import zero_output_layer
+
+                zero_output_layer(model)
     except BaseException:
         venv.close()
         raise
@@ -635,7 +667,8 @@ def _fit(plan: RunPlan, venv: Any, model: Any, callbacks: Sequence[Any]) -> Path
         if config.residual is not None:
             from agents.residual import write_residual_file
 
-            write_residual_file(run_dir, config.residual, float(config.residual_scale))
+            write_residual_file(run_dir, config.residual, float(config.residual_scale),
+                                config.residual_gate or "none")
         checkpoint = CheckpointCallback(save_freq=max(int(args.checkpoint_freq) // config.n_envs, 1),
                                         save_path=str(run_dir / "checkpoints"), name_prefix="model",
                                         save_replay_buffer=hasattr(model, "replay_buffer"),
@@ -671,6 +704,8 @@ def evaluate_run(plan: RunPlan, model: Any, model_path: Path, extra_specs: Seque
                 "seed": config.seed, "run": str(plan.run_dir)}
     if config.residual is not None:
         training["residual_scale"] = config.residual_scale
+        if config.residual_gate is not None:
+            training["residual_gate"] = config.residual_gate
     results = evaluate(config.env, specs, episodes=args.eval_episodes, seed=args.eval_seed,
                        env_kwargs=config.env_kwargs, labels=labels, progress=bool(args.progress_bar),
                        command=plan.command, metadata={"training": training})

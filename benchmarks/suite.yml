@@ -1,5 +1,5 @@
 # The default suite of `vsenvs benchmark --config benchmarks/suite.yml --workers 2 --out runs/suite`:
-# every registered environment with PPO (a grid block without envs: means every id), and PPO learning a residual on
+# every registered v0 environment with PPO (a grid block without envs: means every v0 id), and PPO learning a residual on
 # top of the best analytic law of each of the two reaching tasks. Options given on the command line win over the
 # ones here (--envs / --algos replace the grid). Training budgets: n_timesteps of each environment's entry in agents/hyperparams/<algo>.yml (or
 # timesteps: here for every trial).

@@ -21,7 +21,7 @@ def test_environments_and_baselines_run_without_the_extras():
         sys.meta_path.insert(0, Block())
         import gymnasium as gym
         import baselines, vsenvs, vsenvs.vector
-        for env_id in vsenvs.ENV_IDS:
+        for env_id in vsenvs.registry.ids_of_version(0):
             env = gym.make(env_id)
             obs, info = env.reset(seed=0)
             for spec in baselines.default_baselines(env_id):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-import vsenvs
+from vsenvs.registry import ids_of_version
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
@@ -16,7 +16,7 @@ from env_tables import doc_sections, env_doc  # noqa: E402
 README = (ROOT / "README.md").read_text()
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("env_id", ids_of_version(0))  # a -v1 id shares its class, hence its docstring
 def test_readme_quotes_each_environment_docstring(env_id: str) -> None:
     sections = doc_sections(env_doc(env_id))
     assert f"### `{env_id}`" in README

@@ -9,7 +9,7 @@ import baselines
 import vsenvs
 from agents.config import load_hyperparams
 from agents.envs import check_env_id
-from vsenvs.registry import ENVS, KINDS, EnvSpec, env_spec, ids_of_kind, spec_of_class
+from vsenvs.registry import ENVS, KINDS, VERSIONS, EnvSpec, env_spec, ids_of_kind, ids_of_version, spec_of_class
 
 
 def test_gym_registration_matches_the_registry():
@@ -19,6 +19,28 @@ def test_gym_registration_matches_the_registry():
         registered = gym.spec(spec.id)
         assert registered.entry_point == spec.entry_point
         assert registered.max_episode_steps == spec.max_episode_steps
+        assert registered.kwargs == spec.kwargs
+
+
+def test_every_environment_has_a_v1_of_the_same_class_and_facts():
+    """The -v1 lines are derived from the v0 ones: same class, kind, baselines, robots, goal and hyperparameter
+    entry, constructed with version=1; only VisualInertialCalib changes its time limit (its version history)."""
+    v0, v1 = ids_of_version(0), ids_of_version(1)
+    assert len(v0) == len(v1) and ids_of_version() == vsenvs.ENV_IDS == v0 + v1 and VERSIONS == (0, 1)
+    for old, new in zip(v0, v1):
+        a, b = env_spec(old), env_spec(new)
+        assert b.id == old[:-1] + "1" and (a.version, b.version) == (0, 1)
+        assert (a.entry_point, a.kind, a.baselines, a.robots, a.goal, a.hyperparams) == (
+            b.entry_point, b.kind, b.baselines, b.robots, b.goal, b.hyperparams)
+        assert a.kwargs == {} and b.kwargs.get("version") == 1 and not b.vector
+        if a.name == "VisualInertialCalib":
+            assert (a.max_episode_steps, b.max_episode_steps) == (800, 1600)
+        else:
+            assert a.max_episode_steps == b.max_episode_steps
+    with pytest.raises(ValueError, match="version must be one of 0, 1"):
+        ids_of_version(2)
+    with pytest.raises(ValueError, match="version must be one of 0, 1; got 2"):
+        gym.make("vsenvs/PointDepth-v1", robot="free", version=2)
 
 
 def test_every_kind_has_an_environment_and_every_baseline_a_kind():
@@ -30,7 +52,7 @@ def test_every_kind_has_an_environment_and_every_baseline_a_kind():
         assert cls.supported_envs == ids_of_kind(*cls.kinds)
 
 
-@pytest.mark.parametrize("spec", ENVS, ids=lambda s: s.name)
+@pytest.mark.parametrize("spec", ENVS, ids=lambda s: s.id.split("/")[1])
 def test_default_baselines_apply_to_their_environment(spec: EnvSpec):
     assert baselines.default_baselines(spec.id) == list(spec.baselines)
     assert baselines.default_baselines(spec.name) == list(spec.baselines)
@@ -40,7 +62,7 @@ def test_default_baselines_apply_to_their_environment(spec: EnvSpec):
     assert spec.id in baselines.baseline_class("random").supported_envs
 
 
-@pytest.mark.parametrize("spec", ENVS, ids=lambda s: s.name)
+@pytest.mark.parametrize("spec", ENVS, ids=lambda s: s.id.split("/")[1])
 def test_hyperparameters_resolve_for_every_environment(spec: EnvSpec):
     hp, source = load_hyperparams("ppo", spec.id)
     assert hp["n_timesteps"] > 0, source
@@ -73,7 +95,7 @@ def test_unknown_ids_and_kinds_are_rejected_with_the_list():
         baselines.default_baselines("vsenvs/Nope-v0")
 
 
-@pytest.mark.parametrize("spec", ENVS, ids=lambda s: s.name)
+@pytest.mark.parametrize("spec", ENVS, ids=lambda s: s.id.split("/")[1])
 def test_the_registry_lists_the_robots_the_environment_accepts(spec: EnvSpec):
     from agents.envs import env_class
 
@@ -95,7 +117,7 @@ def test_spec_of_class_finds_each_class_and_its_subclasses() -> None:
     for spec in ENVS:
         module, name = spec.entry_point.split(":")
         cls = getattr(importlib.import_module(module), name)
-        assert spec_of_class(cls) is spec
-        assert spec_of_class(type("Derived", (cls,), {})) is spec
+        assert spec_of_class(cls, spec.version) is spec
+        assert spec_of_class(type("Derived", (cls,), {}), spec.version) is spec
     with pytest.raises(ValueError, match="not a registered environment class"):
         spec_of_class(dict)

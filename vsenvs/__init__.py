@@ -62,7 +62,8 @@ ENV_IDS: tuple[str, ...] = tuple(spec.id for spec in ENVS)
 
 for _spec in ENVS:
     if _spec.id not in gym.registry:
-        gym.register(id=_spec.id, entry_point=_spec.entry_point, max_episode_steps=_spec.max_episode_steps)
+        gym.register(id=_spec.id, entry_point=_spec.entry_point, max_episode_steps=_spec.max_episode_steps,
+                     kwargs=dict(_spec.kwargs))
 
 
 def make_vec(env_id: str, num_envs: int, **kwargs):

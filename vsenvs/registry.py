@@ -10,10 +10,11 @@ hyperparameter YAML files (see ``docs/contributing.md``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from typing import Any
 
-__all__ = ["EnvSpec", "ENVS", "KINDS", "ROBOTS", "MOBILE_ROBOTS", "ALL_ROBOTS", "CONTROL_MODES", "env_spec",
-           "ids_of_kind"]
+__all__ = ["EnvSpec", "ENVS", "KINDS", "ROBOTS", "MOBILE_ROBOTS", "ALL_ROBOTS", "CONTROL_MODES", "VERSIONS",
+           "env_spec", "ids_of_kind", "ids_of_version"]
 
 #: Robots that carry the camera: the Franka Panda (PyBullet) or the kinematic free-flying camera.
 ROBOTS: tuple[str, ...] = ("panda", "free")
@@ -27,6 +28,9 @@ CONTROL_MODES: tuple[str, ...] = ("kinematic", "dynamic")
 #: Kinds of environment; a baseline declares the kinds it applies to (``BaselinePolicy.kinds``).
 KINDS: tuple[str, ...] = ("estimation", "reach", "visual-inertial", "mobile-servo", "dense", "slam",
                          "photometric")
+#: The versions of every environment: 0, the original rewards; 1, the success-aligned rewards (``docs/environments.md``,
+#: "v1 rewards"). The environment's ``version`` argument selects one; the ``-vN`` id registers it.
+VERSIONS: tuple[int, ...] = (0, 1)
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,10 @@ class EnvSpec:
         estimated: what the environment's observer estimates (the README's table prints it).
         hyperparams: the key of the environment's entry in ``agents/hyperparams/<algo>.yml`` (the id by default).
         robots: the values its ``robot`` argument accepts (:data:`ROBOTS` by default).
+        goal: True when the task is to reach a goal that the observation can state apart (``obs_mode="goal"``:
+            ``observation`` / ``achieved_goal`` / ``desired_goal`` and ``compute_reward``, for hindsight relabelling).
+        kwargs: the constructor arguments the registration passes (``{"version": 1}`` for a ``-v1`` id): one class
+            serves every version of an environment.
     """
 
     id: str
@@ -54,6 +62,8 @@ class EnvSpec:
     vector: bool = False
     hyperparams: str = ""
     robots: tuple[str, ...] = ROBOTS
+    goal: bool = False
+    kwargs: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -66,10 +76,15 @@ class EnvSpec:
         """The id without namespace and version: ``"vsenvs/IBVSReach-v0"`` -> ``"IBVSReach"``."""
         return self.id.split("/")[-1].rpartition("-v")[0]
 
+    @property
+    def version(self) -> int:
+        """The N of the id's ``-vN``."""
+        return int(self.id.rpartition("-v")[2])
+
 
 _ESTIMATION_BASELINES = ("active-sfm", "constant-velocity", "random")
 
-ENVS: tuple[EnvSpec, ...] = (
+_V0: tuple[EnvSpec, ...] = (
     EnvSpec("vsenvs/PointDepth-v0", "vsenvs.envs.point_depth:PointDepthEnv", 150, "estimation",
             _ESTIMATION_BASELINES, vector=True,
             estimated="1/Z of each point"),
@@ -85,18 +100,18 @@ ENVS: tuple[EnvSpec, ...] = (
     EnvSpec("vsenvs/IBVSReach-v0", "vsenvs.envs.ibvs_reach:IBVSReachEnv", 250, "reach",
             ("ibvs:interaction=current,depth=estimated", "ibvs:interaction=desired",
              "ibvs:interaction=mean,depth=estimated", "ibvs:interaction=current,depth=true",
-             "pbvs:pose=estimated", "pbvs:pose=true"), vector=True,
+             "pbvs:pose=estimated", "pbvs:pose=true"), vector=True, goal=True,
             estimated="1/Z of the 4 points"),
     EnvSpec("vsenvs/ActiveIBVS-v0", "vsenvs.envs.ibvs_reach:ActiveIBVSEnv", 250, "reach",
             ("ibvs:interaction=current,depth=estimated", "ibvs:interaction=mean,depth=estimated", "ibvs-active",
-             "ibvs:interaction=current,depth=true"), vector=True,
+             "ibvs:interaction=current,depth=true"), vector=True, goal=True,
             estimated="1/Z of the 4 points"),
     EnvSpec("vsenvs/VisualInertialCalib-v0", "vsenvs.envs.visual_inertial:VisualInertialCalibEnv", 800,
             "visual-inertial", ("vi-excitation", "random"),
             estimated="gyro and accelerometer biases, camera-to-IMU rotation"),
     EnvSpec("vsenvs/MobileServo-v0", "vsenvs.envs.mobile_servo:MobileServoEnv", 300, "mobile-servo",
             ("mobile-ibvs:interaction=current", "mobile-ibvs:interaction=desired", "mobile-ibvs:depth=true"),
-            robots=MOBILE_ROBOTS,
+            robots=MOBILE_ROBOTS, goal=True,
             estimated="1/Z of the marker"),
     EnvSpec("vsenvs/DenseDepth-v0", "vsenvs.envs.dense_depth:DenseDepthEnv", 150, "dense",
             ("active-dense", "constant-velocity", "random"),
@@ -110,6 +125,27 @@ ENVS: tuple[EnvSpec, ...] = (
             estimated="none (the pose error is in info)"),
 )
 
+
+def _v1(spec: EnvSpec, max_episode_steps: int | None = None, **kwargs: Any) -> EnvSpec:
+    """The ``-v1`` spec of a v0 spec: the same class, baselines and hyperparameter entry, the same time limit unless
+    ``max_episode_steps`` is given, constructed with ``version=1`` (and ``kwargs``). Not vectorised: the batched
+    environment steps the v0 rewards only."""
+    return replace(spec, id=spec.id.rpartition("-v")[0] + "-v1", vector=False, hyperparams=spec.hyperparams,
+                   max_episode_steps=max_episode_steps or spec.max_episode_steps, kwargs={"version": 1, **kwargs})
+
+
+#: What the -v1 registrations change beyond ``version=1``, by v0 id (the reasons are in each class's version history).
+_V1_CHANGES: dict[str, dict[str, Any]] = {
+    # the observer's accelerometer-bias error decays with a time constant of 10-14 s under vi-excitation: 40 s
+    # leave it at 0.03-0.15 (success rule 0.02), 80 s let it meet the rule (docs/environments.md, "v1 rewards")
+    "vsenvs/VisualInertialCalib-v0": {"max_episode_steps": 1600},
+    # ActiveSLAM-v1: the default filter of the v1 registration goes here once the consistent filter is in
+    # (``"slam_filter": "<name>"``); until then v1 runs the v0 filter.
+    "vsenvs/ActiveSLAM-v0": {},
+}
+
+ENVS: tuple[EnvSpec, ...] = _V0 + tuple(_v1(spec, **_V1_CHANGES.get(spec.id, {})) for spec in _V0)
+
 _BY_ID = {spec.id: spec for spec in ENVS}
 
 
@@ -121,10 +157,10 @@ def env_spec(env_id: str) -> EnvSpec:
     return spec
 
 
-def spec_of_class(cls: type) -> EnvSpec:
-    """The :class:`EnvSpec` whose entry point is ``cls``, or for a subclass that of its nearest registered base
-    class; ValueError when none in its bases is registered."""
-    by_entry = {spec.entry_point: spec for spec in ENVS}
+def spec_of_class(cls: type, version: int = 0) -> EnvSpec:
+    """The :class:`EnvSpec` of version ``version`` whose entry point is ``cls``, or for a subclass that of its nearest
+    registered base class; ValueError when none in its bases is registered."""
+    by_entry = {spec.entry_point: spec for spec in ENVS if spec.version == version}
     for c in cls.__mro__:
         spec = by_entry.get(f"{c.__module__}:{c.__qualname__}")
         if spec is not None:
@@ -138,3 +174,12 @@ def ids_of_kind(*kinds: str) -> tuple[str, ...]:
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
     return tuple(spec.id for spec in ENVS if not kinds or spec.kind in kinds)
+
+
+def ids_of_version(*versions: int) -> tuple[str, ...]:
+    """Ids of the environments of the given versions (:data:`VERSIONS`; every id when none is given), in registry
+    order. ``ids_of_version(0)`` is the suite the committed benchmark ran."""
+    for version in versions:
+        if version not in VERSIONS:
+            raise ValueError(f"version must be one of {', '.join(map(str, VERSIONS))}; got {version!r}")
+    return tuple(spec.id for spec in ENVS if not versions or spec.version in versions)

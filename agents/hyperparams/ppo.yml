@@ -8,6 +8,9 @@
 #   learning_rate / clip_range may be "lin_<value>": linear decay from <value> to 0 over training.
 #   residual_scale  for a residual algorithm ppo+<baseline> (agents/residual.py): applied action =
 #                 clip(a_baseline + residual_scale * a_policy, -1, 1); 0.25 when not given.
+#   residual_gate   none (default: the residual above) or error: the gated residual, whose authority scales with
+#                 the law's feature error relative to its value at the reset, output layer initialised to zero
+#   residual_penalty  weight w >= 0 of -w |residual|^2 / dim in the training reward (default 0)
 # Image observations (env_kwargs obs_mode=rgb, the pixels track) select policy CnnPolicy without VecNormalize
 # (stable-baselines3 scales the images to [0, 1]); obs_mode=both selects MultiInputPolicy with VecNormalize on the
 # features only; a policy / normalize given with --hyperparams wins.

@@ -161,13 +161,13 @@ def test_budget_comes_from_the_hyperparameter_file_unless_overridden(tmp_path):
 def test_config_file_grid(tmp_path):
     plan = plan_benchmark(BenchmarkArgs(out=str(tmp_path / "b"), config=str(ROOT / "benchmarks" / "suite.yml")))
     pairs = {(t.env_id, t.algo) for t in plan.trials}
-    import vsenvs
+    from vsenvs.registry import ids_of_version
 
-    assert {e for e, _ in pairs} == set(vsenvs.ENV_IDS)
+    assert {e for e, _ in pairs} == set(ids_of_version(0))
     assert {p for p in pairs if p[1] != "ppo"} == {("vsenvs/IBVSReach-v0", "ppo+pbvs:pose=estimated"),
                                                    ("vsenvs/ActiveIBVS-v0", "ppo+ibvs-active")}
     assert sorted({t.seed for t in plan.trials}) == [0, 1, 2]
-    assert len(plan.trials) == 3 * (len(vsenvs.ENV_IDS) + 2)
+    assert len(plan.trials) == 3 * (len(ids_of_version(0)) + 2)
 
 
 def test_statistics_equal_rliable_on_the_trials_scores(serial_tiny):

@@ -12,13 +12,21 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import vsenvs
-from vsenvs.registry import env_spec
+from vsenvs.registry import env_spec, ids_of_version
 
 OBS_MODES = ("features", "rgb", "rgb+features")
 #: Every registered id with its default arguments, plus the variants that change the observation or the observer.
-CASES = [(env_id, {}) for env_id in vsenvs.ENV_IDS] + [("vsenvs/PlaneStructure-v0", {"features": "moments"}),
-                                                       ("vsenvs/PointDepth-v0", {"observer": "ekf", "n_points": 3})]
+#: Every v0 id with its default arguments, plus the variants that change the observation or the observer. A -v1 id
+#: runs the same class and observation (only its reward differs): the random steps with their reward terms and the
+#: determinism run over the v1 ids too (features only), the other checks over v0 (tests/envs/test_v1_rewards.py and
+#: tests/envs/test_goal_mode.py test the v1 rewards and the goal mode).
+CASES = [(env_id, {}) for env_id in ids_of_version(0)] + [("vsenvs/PlaneStructure-v0", {"features": "moments"}),
+                                                          ("vsenvs/PointDepth-v0", {"observer": "ekf", "n_points": 3})]
 CASE_IDS = [env_id.split("/")[1] + "".join(f"-{k}={v}" for k, v in kw.items()) for env_id, kw in CASES]
+#: (env id, kwargs, obs_mode) of the reward-related checks: every case in every mode, and the v1 ids with features.
+REWARD_CASES = ([(e, kw, m) for e, kw in CASES for m in OBS_MODES]
+                + [(e, {}, "features") for e in ids_of_version(1)])
+REWARD_IDS = [f"{e.split('/')[1]}{''.join(f'-{k}={v}' for k, v in kw.items())}-{m}" for e, kw, m in REWARD_CASES]
 
 
 def _robot(env_id: str, preferred: str = "free") -> str:
@@ -43,8 +51,7 @@ def test_checkers_pass_without_warnings(env_id: str, kwargs: dict, obs_mode: str
     env.close()
 
 
-@pytest.mark.parametrize("env_id, kwargs", CASES, ids=CASE_IDS)
-@pytest.mark.parametrize("obs_mode", OBS_MODES)
+@pytest.mark.parametrize("env_id, kwargs, obs_mode", REWARD_CASES, ids=REWARD_IDS)
 def test_1000_random_steps_and_reward_terms(env_id: str, kwargs: dict, obs_mode: str) -> None:
     env = _make(env_id, obs_mode=obs_mode, **kwargs)
     env.action_space.seed(0)
@@ -60,7 +67,8 @@ def test_1000_random_steps_and_reward_terms(env_id: str, kwargs: dict, obs_mode:
     env.close()
 
 
-@pytest.mark.parametrize("env_id, kwargs", CASES, ids=CASE_IDS)
+@pytest.mark.parametrize("env_id, kwargs", CASES + [(e, {}) for e in ids_of_version(1)],
+                         ids=CASE_IDS + [e.split("/")[1] for e in ids_of_version(1)])
 def test_same_seed_same_trajectory(env_id: str, kwargs: dict) -> None:
     envs = [_make(env_id, pixel_noise=0.5, **kwargs), _make(env_id, pixel_noise=0.5, **kwargs)]
     rng = np.random.default_rng(3)
@@ -89,7 +97,7 @@ def test_same_seed_same_trajectory(env_id: str, kwargs: dict) -> None:
                 np.testing.assert_array_equal(np.asarray(i1[key]), np.asarray(i2[key]), err_msg=key)
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("env_id", ids_of_version(0))
 def test_info_has_every_design_key(env_id: str) -> None:
     env = _make(env_id)
     _, info = env.reset(seed=1)
@@ -104,7 +112,7 @@ def test_info_has_every_design_key(env_id: str) -> None:
     env.close()
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("env_id", ids_of_version(0))
 @pytest.mark.parametrize("bad", ["nan", "inf", "short", "column"])
 def test_bad_actions_raise(env_id: str, bad: str) -> None:
     env = _make(env_id)
@@ -174,7 +182,7 @@ def test_close_twice_and_no_client_leak() -> None:
         return sum(p.getConnectionInfo(i)["isConnected"] for i in range(64))
 
     start = connected()
-    for env_id in vsenvs.ENV_IDS:
+    for env_id in ids_of_version(0):
         env = gym.make(env_id, robot=_robot(env_id, "panda"))
         env.reset(seed=0)
         env.close()
@@ -183,7 +191,7 @@ def test_close_twice_and_no_client_leak() -> None:
     assert connected() == start
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("env_id", ids_of_version(0))
 def test_render_rgb_array_is_the_camera_view(env_id: str) -> None:
     env = _make(env_id, render_mode="rgb_array")
     env.reset(seed=0)

@@ -7,12 +7,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import vsenvs
 from baselines import make_baseline
-from vsenvs.registry import env_spec
+from vsenvs.registry import env_spec, ids_of_version
 
 
-@pytest.fixture(scope="module", params=vsenvs.ENV_IDS)
+@pytest.fixture(scope="module", params=ids_of_version(0))  # the options do not depend on the version
 def env(request):
     robots = env_spec(request.param).robots
     env = gym.make(request.param, robot="free" if "free" in robots else robots[0])

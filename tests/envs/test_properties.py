@@ -1,4 +1,4 @@
-"""Property-based tests (hypothesis) of every environment of vsenvs.ENV_IDS: constructor arguments drawn from their
+"""Property-based tests (hypothesis) of every v0 environment of vsenvs.ENV_IDS: constructor arguments drawn from their
 documented domains and from just outside them, random reset options, random actions (NaN, inf, huge values, wrong
 shapes and dtypes).
 
@@ -24,9 +24,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-import vsenvs
 from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, VisualServoEnv
-from vsenvs.registry import ROBOTS, env_spec
+from vsenvs.registry import ROBOTS, env_spec, ids_of_version
 
 #: Info values that every step reports finite (``features`` and ``centroid`` are NaN by design when lost).
 FINITE_INFO_KEYS = ("task_error", "estimation_error", "estimate", "true_value", "sigma_min", "camera_pose",
@@ -129,7 +128,7 @@ def _pose(angle: float, t: tuple) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------- fixtures
-@pytest.fixture(scope="module", params=vsenvs.ENV_IDS)
+@pytest.fixture(scope="module", params=ids_of_version(0))  # the -v1 ids share the classes
 def env_id(request) -> str:
     return request.param
 

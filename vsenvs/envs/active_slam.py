@@ -31,7 +31,17 @@ from vsenvs._checks import (
     check_size,
 )
 from vsenvs.camera import PinholeCamera
-from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, SimulationLifecycle, as_camera, failure_charge, steps_left
+from vsenvs.envs.base import (
+    MEASUREMENTS,
+    OBS_MODES,
+    SimulationLifecycle,
+    as_camera,
+    check_version,
+    failure_charge,
+    steps_left,
+    time_limit,
+    v1_terms,
+)
 from vsenvs.estimators.ekf_slam import EKFSLAM
 from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
@@ -236,6 +246,12 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
 
     ## Version history
 
+    * v1 (``ActiveSLAM-v1``, ``version=1``): the success-aligned rewards of ``docs/environments.md`` ("v1 rewards"),
+      with the dynamics, observations and success rule of v0: c = 3 w_t + 2 w_e + w_u (5.01 by default); a ``success``
+      term ``B = c (T + 1)`` on the step that ends in success (T = 300 steps, the registered time limit), and a
+      collision charged as in v0. Every other step returns a reward in ``[-c, 0]``, so a success returns at least ``B
+      - c k >= c > 0`` and any other episode at most 0. The filter of the v1 registration is set in
+      ``vsenvs/registry.py``.
     * v0: initial version.
     """
 
@@ -261,8 +277,10 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                  camera: PinholeCamera | dict | None = None, max_linear_velocity: float = 0.5,
                  max_angular_velocity: float = 1.0, reward_weights: dict[str, float] | None = None,
                  render_mode: str | None = None, image_size: tuple[int, int] = (84, 84),
-                 control_mode: str = "kinematic") -> None:
+                 control_mode: str = "kinematic", version: int = 0) -> None:
         super().__init__()
+        #: 0: the v0 rewards; 1: the success-aligned rewards of ActiveSLAM-v1 (``vsenvs.envs.base.v1_terms``).
+        self.version = check_version(version)
         self.robot_name = check_choice("robot", robot, ROBOTS)
         self.control_mode = check_choice("control_mode", control_mode, CONTROL_MODES)
         if self.control_mode != "kinematic":
@@ -294,6 +312,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             check_choice("reward_weights key", key, self.reward_term_names)
             weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
         self.reward_weights = weights
+        if self.version >= 1:
+            self.reward_term_names = (*type(self).reward_term_names, "success")
+            self._time_limit = time_limit(self)
 
         self.sim = Simulation()
         self.robot = DiffDriveRobot(self.sim, odometry_noise=self.odometry_noise)
@@ -437,8 +458,11 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             "collision": failure_charge(wts["collision"], self._worst_step_cost(),
                                         steps_left(self, self._t, self.dt)) if collision else 0.0,
         }
-        reward = float(sum(terms.values()))
         success = dist < self.goal_tolerance and not collision
+        if self.version >= 1:  # v0 charges a collision the skipped steps already; v1 adds the success credit
+            terms = v1_terms(terms, "collision", wts["collision"], self._worst_step_cost(), collision, success,
+                             steps_left(self, self._t, self.dt), self._time_limit)
+        reward = float(sum(terms.values()))
         info = self._info(meas, terms, success, collision, errors)
         return self._observation(meas), reward, bool(success or collision), False, info
 

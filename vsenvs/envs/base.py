@@ -51,7 +51,7 @@ from vsenvs._checks import (
 )
 from vsenvs.camera import PinholeCamera
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
-from vsenvs.registry import CONTROL_MODES, ROBOTS, spec_of_class
+from vsenvs.registry import CONTROL_MODES, ENVS, ROBOTS, VERSIONS, spec_of_class
 from vsenvs.sim import Simulation, make_robot
 
 __all__ = [
@@ -60,11 +60,16 @@ __all__ = [
     "Measurement",
     "ROBOTS",
     "OBS_MODES",
+    "GOAL_OBS_MODE",
+    "REWARD_TYPES",
     "MEASUREMENTS",
     "CONTROL_MODES",
     "REWARD_TERMS",
     "failure_charge",
     "steps_left",
+    "success_credit",
+    "v1_terms",
+    "check_version",
     "reward_row",
     "success_row",
     "end_row",
@@ -73,6 +78,12 @@ __all__ = [
 ]
 
 OBS_MODES = ("features", "rgb", "rgb+features")
+#: The observation mode of the goal environments (``EnvSpec.goal``): a Dict of ``observation``, ``achieved_goal`` and
+#: ``desired_goal``, with ``compute_reward`` (:meth:`VisualServoEnv._compute_reward`): the gymnasium-robotics /
+#: panda-gym convention.
+GOAL_OBS_MODE = "goal"
+#: The rewards of the goal mode: "sparse" (-1 per step outside the task tolerance, 0 inside) or "dense".
+REWARD_TYPES = ("sparse", "dense")
 MEASUREMENTS = ("projection", "image")
 
 
@@ -155,11 +166,50 @@ def failure_charge(weight: float, worst_step_cost: float, steps_left: int) -> fl
     return -(float(weight) + float(worst_step_cost) * max(int(steps_left), 0))
 
 
+def time_limit(env: object) -> int:
+    """The time limit (steps) that ``vsenvs.registry`` declares for the class of ``env`` (or its nearest registered
+    base class) at the environment's ``version`` (0 when it has none)."""
+    return spec_of_class(type(env), getattr(env, "version", 0)).max_episode_steps
+
+
 def steps_left(env: object, t: float, dt: float) -> int:
     """Steps of the time limit that ``vsenvs.registry`` declares for the class of ``env`` (or its nearest
-    registered base class) after time ``t`` (s) of an episode of ``dt``-second steps (the ``steps_left`` of
-    :func:`failure_charge`)."""
-    return spec_of_class(type(env)).max_episode_steps - int(round(t / dt))
+    registered base class, :func:`time_limit`) after time ``t`` (s) of an episode of ``dt``-second steps (the
+    ``steps_left`` of :func:`failure_charge`)."""
+    return time_limit(env) - int(round(t / dt))
+
+
+def check_version(version: int) -> int:
+    """The ``version`` argument of an environment, one of :data:`vsenvs.registry.VERSIONS`; ValueError otherwise."""
+    if isinstance(version, bool) or version not in VERSIONS:
+        raise ValueError(f"version must be one of {', '.join(map(str, VERSIONS))}; got {version!r}")
+    return int(version)
+
+
+def success_credit(worst_step_cost: float, max_episode_steps: int) -> float:
+    """The terminal credit of a success in the v1 rewards: ``B = c (T + 1)``, c the largest cost of one step and T
+    the registered time limit (steps).
+
+    Every non-terminal step of a v1 episode returns a reward in ``[-c, 0]`` and a failure is charged
+    :func:`failure_charge`, so an episode that does not succeed returns at most 0, and one that succeeds at step
+    ``k <= T`` returns at least ``B - c k >= c > 0``: a success returns more than any non-success from the same start,
+    whatever either did before; among successes, every step and every unit of effort spent costs return (the
+    proof sketch of ``docs/environments.md``, "v1 rewards"). ``B >= c T`` is the bound; the extra c makes the
+    ordering strict even for a success on the last step."""
+    return float(worst_step_cost) * (int(max_episode_steps) + 1)
+
+
+def v1_terms(terms: dict[str, float], failure_term: str, failure_weight: float, worst_step_cost: float,
+             failed: bool, success: bool, left: int, max_episode_steps: int) -> dict[str, float]:
+    """The v1 reward terms of a step from its v0 terms: the failure term ``failure_term`` (the loss of the
+    target, a collision) charged the skipped steps (:func:`failure_charge` with ``left`` steps left) when the step
+    fails, and a ``success`` term, :func:`success_credit` on the step that ends in success, 0 otherwise. The other
+    terms are the v0 ones (each capped, their sum in ``[-worst_step_cost, 0]``)."""
+    out = dict(terms)
+    if failed:
+        out[failure_term] = failure_charge(failure_weight, worst_step_cost, left)
+    out["success"] = success_credit(worst_step_cost, max_episode_steps) if success else 0.0
+    return out
 
 
 @njit(cache=True)
@@ -319,10 +369,23 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         render_mode: str | None = None,
         image_size: tuple[int, int] = (84, 84),
         control_mode: str = "kinematic",
+        version: int = 0,
+        reward_type: str | None = None,
     ) -> None:
         super().__init__()
+        #: 0: the v0 rewards; 1: the success-aligned rewards of the -v1 ids (:func:`v1_terms`).
+        self.version = check_version(version)
         self.robot_name = check_choice("robot", robot, self.robots)
-        self.obs_mode = check_choice("obs_mode", obs_mode, OBS_MODES)
+        self.obs_mode = self._check_obs_mode(obs_mode)
+        if self.obs_mode == GOAL_OBS_MODE:
+            #: the goal mode's reward (:meth:`_compute_reward`), None in the other modes.
+            self.reward_type = check_choice("reward_type", "dense" if reward_type is None else reward_type,
+                                            REWARD_TYPES)
+        elif reward_type is not None:
+            raise ValueError(f"reward_type applies to obs_mode='goal' only (one of {', '.join(REWARD_TYPES)}); got "
+                             f"reward_type={reward_type!r} with obs_mode={obs_mode!r}")
+        else:
+            self.reward_type = None
         self.measurement = check_choice("measurement", measurement, MEASUREMENTS)
         self.control_mode = check_choice("control_mode", control_mode, CONTROL_MODES)
         self.render_mode = check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
@@ -360,6 +423,14 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         #: the class keeps the base's reward terms and success condition (step 5 is then one step_row call)
         self._base_rules = (cls._reward_terms is VisualServoEnv._reward_terms
                             and cls._success_now is VisualServoEnv._success_now)
+        if self.version >= 1:
+            self.reward_term_names = (*cls.reward_term_names, "success")
+        self._time_limit = time_limit(self) if self.version >= 1 or self.obs_mode == GOAL_OBS_MODE else 0
+        if self.obs_mode == GOAL_OBS_MODE:  # the names of _goal_free_terms, then the goal's
+            rest = (("visibility",) if self.reward_type == "sparse" else
+                    tuple(n for n in self.reward_term_names if n not in ("task", "success")))
+            self.reward_term_names = (*rest, "goal")
+            self.compute_reward = self._compute_reward
 
         self.sim = Simulation()
         self.robot = self._make_robot()
@@ -371,6 +442,13 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
             self.observation_space = self._feature_space
         elif self.obs_mode == "rgb":
             self.observation_space = image
+        elif self.obs_mode == GOAL_OBS_MODE:
+            low, high = self._goal_observation_bounds()
+            goal_low, goal_high = self._goal_bounds()
+            goal = spaces.Box(goal_low.astype(np.float32), goal_high.astype(np.float32), dtype=np.float32)
+            self.observation_space = spaces.Dict({
+                "observation": spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32),
+                "achieved_goal": goal, "desired_goal": goal})
         else:
             self.observation_space = spaces.Dict({"features": self._feature_space, "rgb": image})
         self._t = 0.0
@@ -517,14 +595,22 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
             t, self._hold, success, terminated = step_row(
                 self._weight_row, est_err, task_err, a, meas.visible, self._hold, self.dt, self.success_hold_time,
                 self.estimation_tolerance, self.task_tolerance, self.success_needs_estimate, self.success_needs_task)
-            terms = dict(zip(self.reward_term_names, t))
+            terms = dict(zip(type(self).reward_term_names, t))  # the class's (v0) names
         else:
             terms = self._reward_terms(est_err, task_err, a, meas.visible)
             self._hold, success, terminated = end_row(self._hold, self.dt, meas.visible,
                                                       self._success_now(est_err, task_err), self.success_hold_time)
+        failed = terminated and not success
+        if self.version >= 1:
+            terms = v1_terms(terms, "visibility", self.reward_weights["visibility"], self._worst_step_cost(),
+                             failed, success, self._time_limit - int(round(self._t / self.dt)), self._time_limit)
+        observation = self._observation(meas)
+        if self.obs_mode == GOAL_OBS_MODE:  # the reward is compute_reward's of the step's goals
+            terms = {**self._goal_free_terms(terms, failed),
+                     "goal": float(self._goal_term(observation["achieved_goal"], observation["desired_goal"]))}
         reward = float(sum(terms.values()))
         info = self._info(meas, terms, success, estimation, task)
-        return self._observation(meas), reward, terminated, False, info
+        return observation, reward, terminated, False, info
 
     @staticmethod
     def _check_action(action: np.ndarray) -> np.ndarray:
@@ -540,7 +626,86 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
 
     def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
         """The named reward terms of a step (:func:`reward_row`, in the order of :attr:`reward_term_names`)."""
-        return dict(zip(self.reward_term_names, reward_row(self._weight_row, est_err, task_err, action, visible)))
+        return dict(zip(type(self).reward_term_names, reward_row(self._weight_row, est_err, task_err, action, visible)))
+
+    # ------------------------------------------------------------------ goal mode
+    def _check_obs_mode(self, obs_mode: str) -> str:
+        """``obs_mode``, one of :data:`OBS_MODES` or, for a goal environment (``EnvSpec.goal``), "goal"."""
+        if obs_mode != GOAL_OBS_MODE:
+            return check_choice("obs_mode", obs_mode, OBS_MODES)
+        try:
+            has_goal = spec_of_class(type(self), self.version).goal
+        except ValueError:  # a class outside the registry has no goal
+            has_goal = False
+        if not has_goal:
+            names = ", ".join(spec.id for spec in ENVS if spec.goal)
+            raise ValueError(f"obs_mode='goal' needs an environment whose task is a goal ({names}); "
+                             f"{type(self).__name__} has none: obs_mode must be one of {', '.join(OBS_MODES)}")
+        return obs_mode
+
+    def _goal_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Low/high bounds of ``achieved_goal`` and ``desired_goal`` (goal environments)."""
+        raise NotImplementedError
+
+    def _goal_observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Low/high bounds of the goal mode's ``observation`` (which must not state the desired goal)."""
+        raise NotImplementedError
+
+    def _goal_observation(self, meas: Measurement) -> dict[str, np.ndarray]:
+        """The goal mode's Dict observation, unclipped (``observation``, ``achieved_goal``, ``desired_goal``)."""
+        raise NotImplementedError
+
+    def _goal_free_terms(self, terms: dict[str, float], failed: bool) -> dict[str, float]:
+        """The reward terms of the goal mode that do not depend on the goal, from the step's terms: "dense", the
+        step's terms without the task and the success credit (the effort, the estimation where the env has one, and
+        the visibility, a failure charged the skipped steps at c, :meth:`_worst_step_cost`); "sparse", the visibility
+        alone, a failure charged ``-(1 + n)`` (n steps left: the sparse step costs at most 1)."""
+        left = self._time_limit - int(round(self._t / self.dt))
+        if self.reward_type == "sparse":
+            return {"visibility": failure_charge(1.0, 1.0, left) if failed else 0.0}
+        rest = {k: v for k, v in terms.items() if k not in ("task", "success")}
+        if failed:
+            rest["visibility"] = failure_charge(self.reward_weights["visibility"], self._worst_step_cost(), left)
+        return rest
+
+    def _goal_term(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        """The goal's reward term over the last axis of achieved and desired goals (..., G): "sparse",
+        ``-(d >= task_tolerance)``; "dense", ``-w_t min(d, 2)``, d = ||achieved - desired|| (float64)."""
+        diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
+        d = np.sqrt(np.sum(diff * diff, axis=-1))
+        if self.reward_type == "sparse":
+            return -(d >= self.task_tolerance).astype(np.float64)
+        return -self.reward_weights["task"] * np.minimum(d, 2.0)
+
+    def _compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray | float:
+        """The reward of the goal mode for achieved and desired goals (G,) or a batch (B, G) and the step's info (a
+        dict) or infos (B dicts): the goal term (:meth:`_goal_term`) plus ``info["goal_free_reward"]``, the step's
+        terms that do not depend on the goal. With the goals of a step it equals that step's reward bit for bit;
+        with relabelled goals (hindsight experience replay) it is the reward the step would have earned for them.
+
+        stable-baselines3's ``HerReplayBuffer`` passes the stored infos with ``copy_info_dict=True`` (its default
+        passes empty dicts, which raise here, since the effort and failure terms would be lost).
+
+        Bound as ``compute_reward`` in goal mode only: the checkers and HER take an environment with a
+        ``compute_reward`` for a goal environment.
+        """
+        goal = self._goal_term(achieved_goal, desired_goal)
+        infos = [info] if isinstance(info, dict) else list(info)
+        try:
+            free = np.array([i["goal_free_reward"] for i in infos], dtype=np.float64)
+        except (KeyError, TypeError) as exc:
+            raise ValueError("compute_reward needs the infos of the steps (each with 'goal_free_reward'): create "
+                             "HerReplayBuffer with replay_buffer_kwargs={'copy_info_dict': True}") from exc
+        if isinstance(info, dict):
+            return float(free[0] + goal)
+        return free.reshape(goal.shape) + goal
+
+    def _worst_step_cost(self) -> float:
+        """The largest cost c of one step that does not fail: the estimation and task terms are capped at 2 w_e and
+        2 w_t, the effort at w_u (``|a|^2 / 6 <= 1`` for a clipped action), so every such step's terms sum to a value
+        in ``[-c, 0]`` (the bound of the v1 rewards, :func:`success_credit`)."""
+        w = self.reward_weights
+        return 2.0 * (w.get("estimation", 0.0) + w.get("task", 0.0)) + w["effort"]
 
     def _success_now(self, estimation_error: float, task_error: float) -> bool:
         """Whether the success condition holds at this step (:func:`success_row` of the class's
@@ -558,6 +723,10 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
     def _observation(self, meas: Measurement):
         if self.obs_mode == "rgb":
             return self._render_obs()
+        if self.obs_mode == GOAL_OBS_MODE:
+            space = self.observation_space
+            return {key: np.clip(np.nan_to_num(value), space[key].low, space[key].high).astype(np.float32)
+                    for key, value in self._goal_observation(meas).items()}
         features = self._clip_features(self._feature_vector(meas))
         if self.obs_mode == "features":
             return features
@@ -592,6 +761,8 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
             "observer_diverged": self._observer_diverged,
         }
         info.update(self._extra_info(meas))
+        if self.obs_mode == GOAL_OBS_MODE:  # summed in the order of the step's reward, the goal's term last
+            info["goal_free_reward"] = float(sum(v for k, v in terms.items() if k != "goal"))
         return info
 
     def _forget_episode(self) -> None:

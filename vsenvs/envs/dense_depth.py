@@ -109,6 +109,11 @@ class DenseDepthEnv(VisualServoEnv):
 
     ## Version history
 
+    * v1 (``DenseDepth-v1``, ``version=1``): the success-aligned rewards of ``docs/environments.md`` ("v1 rewards"),
+      with the dynamics, observations and success rule of v0: c = 2 w_e + w_u (2.01 by default); a ``success`` term
+      ``B = c (T + 1)`` on the step that ends in success (T = 150 steps, the registered time limit), and a loss of the
+      target charged ``-(w_v + c n)``, n the steps it skips. Every other step returns a reward in ``[-c, 0]``, so a
+      success returns at least ``B - c k >= c > 0`` and any other episode at most 0.
     * v0: initial version.
     """
 

@@ -138,8 +138,25 @@ class IBVSReachEnv(PointDepthEnv):
 
     The common arguments (``dt`` = 0.04 s), plus ``observer`` ("active-sfm" or "ekf") and ``observer_gain``.
 
+    ``obs_mode="goal"`` (hindsight relabelling, the gymnasium-robotics convention): a Dict of ``observation`` (indices 0
+    .. 7, 16 .. 25 above: s, Z-hat and the twist, without ``s - s*``, which would state the goal), ``achieved_goal``
+    (the true projection of the 4 points, 8 normalized coordinates in [-2, 2]) and ``desired_goal`` (s*);
+    ``compute_reward(achieved_goal, desired_goal, info)`` gives the reward for any goals, vectorised over a batch, and
+    equals the step's reward for its own goals. ``reward_type="dense"`` (default): ``goal = -w_t min(||achieved -
+    desired||, 2)`` plus the step's estimation, effort and visibility terms (``info["goal_free_reward"]``; a loss of the
+    target charged the skipped steps); ``"sparse"``: ``goal = -1`` while ``||achieved - desired|| >= 0.005``, else 0,
+    and a loss of the target ``-(1 + n)``. The episode still ends on the environment's own success rule. With
+    stable-baselines3's ``HerReplayBuffer`` pass ``replay_buffer_kwargs={"copy_info_dict": True}``.
+
     ## Version history
 
+    * v1 (``IBVSReach-v1``, ``version=1``): the success-aligned rewards of ``docs/environments.md`` ("v1 rewards"),
+      with the dynamics, observations and success rule of v0: c = 2 (w_e + w_t) + w_u (2.21 by default); a ``success``
+      term ``B = c (T + 1)`` on the step that ends in success (T = 250 steps, the registered time limit), and a loss
+      of the target charged ``-(w_v + c n)``, n the steps it skips. Every other step returns a reward in ``[-c, 0]``,
+      so a success returns at least ``B - c k >= c > 0`` and any other episode at most 0. On v0 hovering near the goal
+      cost almost nothing per step, so a policy that approached fast and settled at 1.6 times the tolerance earned
+      more than PBVS, which finishes (``docs/environments.md``).
     * v0: initial version.
     """
 
@@ -228,6 +245,26 @@ class IBVSReachEnv(PointDepthEnv):
         (6,)) or a batch of B rows: ``(s, s - s*, min(Z-hat, 5), twist)``."""
         return np.concatenate([s, s - desired, np.minimum(z_hat, 5.0), scaled_twist], axis=-1)
 
+    # -------------------------------------------------------------- goal mode
+    def _goal_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n_points
+        return np.full(2 * n, -2.0), np.full(2 * n, 2.0)
+
+    def _goal_observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return PointDepthEnv._feature_bounds(self)
+
+    def _goal_observation(self, meas: Measurement) -> dict[str, np.ndarray]:
+        """``observation`` (s, Z-hat, twist) (the layout without s - s*, which would state the goal),
+        ``achieved_goal`` the true projection of the points (2N,) (what the task error measures; a point at or
+        behind the camera, which fails the episode, reads the bound 2) and ``desired_goal`` s* (2N,)."""
+        cP = self._cP
+        achieved = np.full(cP.shape[0] * 2, 2.0)
+        if np.all(cP[:, 2] > 0.0):
+            achieved = (cP[:, :2] / cP[:, 2:3]).reshape(-1)
+        return {"observation": PointDepthEnv._feature_layout(meas.finite_s(), self._z_hat, self._scaled_twist(),
+                                                             None),
+                "achieved_goal": achieved, "desired_goal": self.desired_features}
+
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         info = super()._extra_info(meas)
         info.update({"desired_depths": self.desired_depths.copy(), "cMo": self.cMo(), "cdMo": self.cdMo.copy()})
@@ -280,8 +317,25 @@ class ActiveIBVSEnv(IBVSReachEnv):
 
     The common arguments (``dt`` = 0.04 s), plus ``observer`` ("active-sfm" or "ekf") and ``observer_gain``.
 
+    ``obs_mode="goal"`` (hindsight relabelling, the gymnasium-robotics convention): a Dict of ``observation`` (indices 0
+    .. 7, 16 .. 25 above: s, Z-hat and the twist, without ``s - s*``, which would state the goal), ``achieved_goal``
+    (the true projection of the 4 points, 8 normalized coordinates in [-2, 2]) and ``desired_goal`` (s*);
+    ``compute_reward(achieved_goal, desired_goal, info)`` gives the reward for any goals, vectorised over a batch, and
+    equals the step's reward for its own goals. ``reward_type="dense"`` (default): ``goal = -w_t min(||achieved -
+    desired||, 2)`` plus the step's estimation, effort and visibility terms (``info["goal_free_reward"]``; a loss of the
+    target charged the skipped steps); ``"sparse"``: ``goal = -1`` while ``||achieved - desired|| >= 0.005``, else 0,
+    and a loss of the target ``-(1 + n)``. The episode still ends on the environment's own success rule (here the depth
+    condition too: the goal states the image only). With stable-baselines3's ``HerReplayBuffer`` pass
+    ``replay_buffer_kwargs={"copy_info_dict": True}``.
+
     ## Version history
 
+    * v1 (``ActiveIBVS-v1``, ``version=1``): the success-aligned rewards of ``docs/environments.md`` ("v1 rewards"),
+      with the dynamics, observations and success rule of v0: c = 2 (w_e + w_t) + w_u (4.01 by default); a ``success``
+      term ``B = c (T + 1)`` on the step that ends in success (T = 250 steps, the registered time limit), and a loss
+      of the target charged ``-(w_v + c n)``, n the steps it skips. Every other step returns a reward in ``[-c, 0]``,
+      so a success returns at least ``B - c k >= c > 0`` and any other episode at most 0. On v0 a PPO policy
+      out-earned every law without ever finishing.
     * v0: initial version.
     """
 

@@ -125,8 +125,22 @@ class MobileServoEnv(VisualServoEnv):
     relative wheel slip per step, 0: the camera moves exactly as commanded; the observer is given the odometry's
     camera twist) and ``observer_gain`` (alpha of the active-SfM observer, default 2e4).
 
+    ``obs_mode="goal"`` (hindsight relabelling, the gymnasium-robotics convention): a Dict of ``observation`` (the
+    features above), ``achieved_goal`` (the true ``s = (x, log(Z / Z*))``, in [-2, 2] x [-3, 3]) and ``desired_goal``
+    (s* = (0, 0)); ``compute_reward(achieved_goal, desired_goal, info)`` gives the reward for any goals, vectorised over
+    a batch, and equals the step's reward for its own goals. ``reward_type="dense"`` (default): ``goal = -w_t
+    min(||achieved - desired||, 2)`` plus the step's estimation, effort and visibility terms
+    (``info["goal_free_reward"]``; a loss of the marker charged the skipped steps); ``"sparse"``: ``goal = -1`` while
+    ``||achieved - desired|| >= 0.01``, else 0, and a loss of the marker ``-(1 + n)``. With stable-baselines3's
+    ``HerReplayBuffer`` pass ``replay_buffer_kwargs={"copy_info_dict": True}``.
+
     ## Version history
 
+    * v1 (``MobileServo-v1``, ``version=1``): the success-aligned rewards of ``docs/environments.md`` ("v1 rewards"),
+      with the dynamics, observations and success rule of v0: c = 2 (w_e + w_t) + w_u (2.21 by default); a ``success``
+      term ``B = c (T + 1)`` on the step that ends in success (T = 300 steps, the registered time limit), and a loss
+      of the target charged ``-(w_v + c n)``, n the steps it skips. Every other step returns a reward in ``[-c, 0]``,
+      so a success returns at least ``B - c k >= c > 0`` and any other episode at most 0.
     * v0: initial version.
     """
 
@@ -339,6 +353,21 @@ class MobileServoEnv(VisualServoEnv):
         s = meas.finite_s()
         log_ratio = math.log(self._z_hat / self.desired_depth)
         return np.array([s[0], s[1], log_ratio, self._z_hat, *self._scaled_twist()])
+
+    # -------------------------------------------------------------- goal mode
+    def _goal_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([-2.0, -3.0]), np.array([2.0, 3.0])
+
+    def _goal_observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._feature_bounds()
+
+    def _goal_observation(self, meas: Measurement) -> dict[str, np.ndarray]:
+        """``observation`` the feature vector of the class docstring, ``achieved_goal`` the true features
+        ``(x, log(Z / Z*))`` (what the task error measures; a marker lost behind the camera reads the upper bounds)
+        and ``desired_goal`` s* = (0, 0)."""
+        achieved = self._true_features(meas)
+        achieved = np.where(np.isfinite(achieved), achieved, self._goal_bounds()[1])
+        return {"observation": self._feature_vector(meas), "achieved_goal": achieved, "desired_goal": np.zeros(2)}
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
         step = self._last_step

@@ -120,6 +120,12 @@ class PhotometricServoEnv(VisualServoEnv):
 
     ## Version history
 
+    * v1 (``PhotometricServo-v1``, ``version=1``): the success-aligned rewards of ``docs/environments.md`` ("v1
+      rewards"), with the dynamics, observations and success rule of v0: c = w_t + 4 w_p + w_u (5.01 by default: the
+      caps of the task and pose terms); a ``success`` term ``B = c (T + 1)`` on the step that ends in success (T = 300
+      steps, the registered time limit), and a loss of the target charged ``-(w_v + c n)``, n the steps it skips.
+      Every other step returns a reward in ``[-c, 0]``, so a success returns at least ``B - c k >= c > 0`` and any
+      other episode at most 0.
     * v0: initial version.
     """
 
@@ -298,6 +304,11 @@ class PhotometricServoEnv(VisualServoEnv):
             "effort": -w["effort"] * float(action @ action) / 6.0,
             "visibility": -w["visibility"] * (0.0 if visible else 1.0),
         }
+
+    def _worst_step_cost(self) -> float:
+        """The largest cost of one step that does not fail: task capped at w_t, pose at 4 w_p, effort at w_u."""
+        w = self.reward_weights
+        return w["task"] + 4.0 * w["pose"] + w["effort"]
 
     def _feature_vector(self, meas: Measurement) -> np.ndarray:
         coarse = meas.s

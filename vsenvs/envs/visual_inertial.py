@@ -93,6 +93,17 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
     ## Version history
 
+    * v1 (``VisualInertialCalib-v1``, ``version=1``): the success-aligned rewards of ``docs/environments.md`` ("v1
+      rewards"), with the dynamics, observations and success rule of v0: c = 2 (w_r + w_g + w_a) + w_u (6.01 by
+      default); a ``success`` term ``B = c (T + 1)`` on the step that ends in success (T = 1600 steps, the registered
+      time limit), and the loss of the target charged as in v0. Every other step returns a reward in ``[-c, 0]``, so a
+      success returns at least ``B - c k >= c > 0`` and any other episode at most 0. **The time limit doubles to 1600
+      steps (80 s).** The law ``vi-excitation`` met the success rule in 1 of 10 seeded starts on the Panda within 800
+      steps (5 of 10 with the free camera): the accelerometer-bias error decays exponentially with a time constant of
+      10 to 14 s (normalised error 2.1, 0.79, 0.10, 0.025 at 10, 20, 40, 60 s, seed 1 on the Panda, the same without
+      IMU noise: not a noise floor) and was still 0.03 to 0.15 at 40 s against the rule's 0.02. With 1600 steps it
+      succeeds in 10 of 10 on the Panda (773 to 1273 steps) and 10 of 10 with the free camera (586 to 892 steps); the
+      rule and the law are unchanged.
     * v0: initial version.
     """
 
