@@ -42,7 +42,7 @@ import numpy as np
 
 import vsenvs
 from vsenvs.envs.base import OBS_MODES
-from vsenvs.registry import ALL_ROBOTS, env_spec
+from vsenvs.registry import ALL_ROBOTS, env_spec, ids_of_version
 
 __all__ = ["SpeedConfig", "run_speed", "format_table"]
 
@@ -53,8 +53,8 @@ _PAIR_BATCH = 25  # env steps, then as many bare renders, in turn (see _env_runn
 class SpeedConfig:
     """What ``vsenvs speed`` measures."""
 
-    env_ids: tuple[str, ...] = vsenvs.ENV_IDS
-    """environment ids to measure"""
+    env_ids: tuple[str, ...] = ids_of_version(0)
+    """environment ids to measure (default: the v0 ids; a -v1 id steps the same code)"""
     robots: tuple[str, ...] = ALL_ROBOTS
     """values of the ``robot`` argument (each environment is measured with those of them it accepts)"""
     obs_modes: tuple[str, ...] = OBS_MODES

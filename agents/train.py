@@ -243,7 +243,8 @@ def _positive_int(name: str, value: Any) -> int:
 def _observation_defaults(obs_mode: Any, hp: dict[str, Any], given: Mapping[str, Any]) -> None:
     """The policy and normalisation for image observations, unless given by ``--hyperparams``: ``obs_mode=rgb`` ->
     ``CnnPolicy`` (NatureCNN; images scaled to [0, 1] by stable-baselines3) and no VecNormalize; ``obs_mode=both``
-    -> ``MultiInputPolicy`` with VecNormalize on the ``features`` key only."""
+    -> ``MultiInputPolicy`` with VecNormalize on the ``features`` key only; ``obs_mode=goal`` (the Dict of
+    ``observation`` / ``achieved_goal`` / ``desired_goal``) -> ``MultiInputPolicy`` without VecNormalize."""
     if obs_mode == "rgb":
         if "policy" not in given:
             hp["policy"] = "CnnPolicy"
@@ -257,6 +258,11 @@ def _observation_defaults(obs_mode: Any, hp: dict[str, Any], given: Mapping[str,
         if "normalize" not in given and hp.get("normalize"):
             norm = dict(hp["normalize"]) if isinstance(hp["normalize"], Mapping) else {}
             hp["normalize"] = {**norm, "norm_obs_keys": ["features"]}
+    elif obs_mode == "goal":
+        if "policy" not in given:
+            hp["policy"] = "MultiInputPolicy"
+        if "normalize" not in given:
+            hp["normalize"] = False
 
 
 def resolve_config(args: TrainArgs) -> TrainConfig:

@@ -13,11 +13,10 @@ import textwrap
 
 import gymnasium as gym
 
-import vsenvs
 from baselines import default_baselines
-from vsenvs.registry import env_spec
+from vsenvs.registry import env_spec, ids_of_version
 
-SECTIONS = ("Action space", "Observation space", "Rewards", "Starting state", "Episode end")
+SECTIONS = ("Action space", "Observation space", "Rewards", "Starting state", "Episode end", "Version history")
 
 
 def env_doc(env_id: str) -> str:
@@ -32,14 +31,19 @@ def doc_sections(doc: str) -> dict[str, str]:
 
 
 def main() -> None:
+    # one row and one section per environment, under its v0 id: its -v1 id runs the same class (the version
+    # history section says what v1 changes)
     out = ["| id | the agent must | estimated | steps | baselines |", "|---|---|---|---:|---|"]
-    for env_id in vsenvs.ENV_IDS:
+    for env_id in ids_of_version(0):
         first = env_doc(env_id).splitlines()[0].strip()
         specs = ", ".join(f"`{b}`" for b in default_baselines(env_id))
         spec = env_spec(env_id)
         out.append(f"| `{env_id}` | {first} | {spec.estimated} | {spec.max_episode_steps} | {specs} |")
     out.append("")
-    for env_id in vsenvs.ENV_IDS:
+    out.append("Every id also exists as `-v1` (the same environment with the success-aligned rewards, "
+               "docs/environments.md#v1-rewards); `vsenvs.ENV_IDS` lists both.")
+    out.append("")
+    for env_id in ids_of_version(0):
         doc = env_doc(env_id)
         out += [f"### `{env_id}`", "", doc.splitlines()[0].strip(), ""]
         for title, body in doc_sections(doc).items():
