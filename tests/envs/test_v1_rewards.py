@@ -179,11 +179,12 @@ def test_the_best_laws_success_returns_more_than_hovering_failing_or_random(env_
 def test_success_dominates_over_more_starts_with_the_defaults(env_id: str) -> None:
     spec = env_spec(env_id)
     law = make_baseline(LAW[spec.name], env := gym.make(env_id))
+    rand = make_baseline("random", env)
     seeds = []
-    for seed in range(40):  # the starts where the law succeeds (the property is about successful episodes)
-        if len(seeds) == 5:
+    for seed in range(40):  # the starts where the law succeeds and random does not (a success against a success
+        if len(seeds) == 5:  # is ranked by speed and effort, not by this property)
             break
-        if episode(env, law, seed)["success"]:
+        if episode(env, law, seed)["success"] and not episode(env, rand, seed)["success"]:
             seeds.append(seed)
     env.close()
     assert len(seeds) == 5, (env_id, seeds)
