@@ -15,7 +15,6 @@ import vsenvs
 from vsenvs.registry import env_spec, ids_of_version
 
 OBS_MODES = ("features", "rgb", "rgb+features")
-#: Every registered id with its default arguments, plus the variants that change the observation or the observer.
 #: Every v0 id with its default arguments, plus the variants that change the observation or the observer. A -v1 id
 #: runs the same class and observation (only its reward differs): the random steps with their reward terms and the
 #: determinism run over the v1 ids too (features only), the other checks over v0 (tests/envs/test_v1_rewards.py and
@@ -23,9 +22,10 @@ OBS_MODES = ("features", "rgb", "rgb+features")
 CASES = [(env_id, {}) for env_id in ids_of_version(0)] + [("vsenvs/PlaneStructure-v0", {"features": "moments"}),
                                                           ("vsenvs/PointDepth-v0", {"observer": "ekf", "n_points": 3})]
 CASE_IDS = [env_id.split("/")[1] + "".join(f"-{k}={v}" for k, v in kw.items()) for env_id, kw in CASES]
-#: (env id, kwargs, obs_mode) of the reward-related checks: every case in every mode, and the v1 ids with features.
-REWARD_CASES = ([(e, kw, m) for e, kw in CASES for m in OBS_MODES]
-                + [(e, {}, "features") for e in ids_of_version(1)])
+#: (env id, kwargs, obs_mode) of the random-steps check: every case in every mode, and the v1 ids with features
+#: (the two rendering environments' v1 rewards are stepped by tests/envs/test_v1_rewards.py only: 4-7 s each here)
+V1_CHEAP = [e for e in ids_of_version(1) if env_spec(e).kind not in ("dense", "photometric")]
+REWARD_CASES = [(e, kw, m) for e, kw in CASES for m in OBS_MODES] + [(e, {}, "features") for e in V1_CHEAP]
 REWARD_IDS = [f"{e.split('/')[1]}{''.join(f'-{k}={v}' for k, v in kw.items())}-{m}" for e, kw, m in REWARD_CASES]
 
 
