@@ -10,8 +10,7 @@ from pathlib import Path
 
 import pytest
 
-import vsenvs
-from vsenvs.registry import env_spec
+from vsenvs.registry import env_spec, ids_of_version
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
@@ -40,12 +39,12 @@ def test_generated_parts_equal_what_the_tool_writes(rel: str, name: str) -> None
 def test_readme_table_has_one_row_per_registered_id_with_its_steps() -> None:
     rows = [line for line in env_tables.generated("env-table", README).splitlines() if line.startswith("| `")]
     ids = [re.match(r"\| `([^`]+)`", row).group(1) for row in rows]
-    assert ids == list(vsenvs.ENV_IDS)
+    assert ids == list(ids_of_version(0))  # one row per environment; its -v1 id is named below the table
     for env_id, row in zip(ids, rows):
         assert f" | {env_spec(env_id).max_episode_steps} | " in row
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("env_id", ids_of_version(0))  # a -v1 id shares its class, hence its docstring
 def test_environments_page_quotes_each_environment_docstring(env_id: str) -> None:
     sections = doc_sections(env_doc(env_id))
     assert f"### `{env_id}`" in ENVIRONMENTS

@@ -21,12 +21,11 @@ from pathlib import Path
 
 import gymnasium as gym
 
-import vsenvs
 from baselines import default_baselines
-from vsenvs.registry import env_spec
+from vsenvs.registry import env_spec, ids_of_version
 
 ROOT = Path(__file__).resolve().parent.parent
-SECTIONS = ("Action space", "Observation space", "Rewards", "Starting state", "Episode end")
+SECTIONS = ("Action space", "Observation space", "Rewards", "Starting state", "Episode end", "Version history")
 #: (file, marker name): the generated parts and where they live.
 TARGETS = (("README.md", "env-table"), ("docs/environments.md", "env-sections"))
 
@@ -43,21 +42,24 @@ def doc_sections(doc: str) -> dict[str, str]:
 
 
 def env_table() -> str:
-    """The README's table: one row per registered id (the docstring's first line, the registry's facts)."""
+    """The README's table: one row per environment under its v0 id (the docstring's first line, the registry's
+    facts); its -v1 id runs the same class (the version history section says what v1 changes)."""
     out = ["| id | the agent must | estimated | steps | baselines |", "|---|---|---|---:|---|"]
-    for env_id in vsenvs.ENV_IDS:
+    for env_id in ids_of_version(0):
         first = env_doc(env_id).splitlines()[0].strip()
         specs = ", ".join(f"`{b}`" for b in default_baselines(env_id))
         spec = env_spec(env_id)
         out.append(f"| `{env_id}` | {first} | {spec.estimated} | {spec.max_episode_steps} | {specs} |")
+    out += ["", "Every id also exists as `-v1` (the same environment with the success-aligned rewards, "
+            "[docs/environments.md](docs/environments.md#v1-rewards)); `vsenvs.ENV_IDS` lists both."]
     return "\n".join(out)
 
 
 def env_sections() -> str:
     """Every environment's section for docs/environments.md: its docstring's action, observation, reward, starting
-    state and episode-end sections, in the order of ``vsenvs.ENV_IDS``."""
+    state, episode-end and version-history sections, under its v0 id, in the order of the registry."""
     out: list[str] = []
-    for env_id in vsenvs.ENV_IDS:
+    for env_id in ids_of_version(0):
         doc = env_doc(env_id)
         out += [f"### `{env_id}`", "", doc.splitlines()[0].strip(), ""]
         for title, body in doc_sections(doc).items():
