@@ -39,6 +39,7 @@ import numpy as np
 
 from agents.envs import check_env_id, make_env
 from agents.policies import EvalPolicy, PolicySpec, load_policy, parse_policy_spec
+from vsenvs._checks import check_int
 
 __all__ = [
     "METRICS",
@@ -306,10 +307,8 @@ def evaluate(env_id: str, policies: Sequence[str | PolicySpec], episodes: int = 
         ValueError: a bad env id, env kwarg, policy spec, missing model file, or ``episodes < 1``, before any
             episode runs.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
-        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    check_int("episodes", episodes, minimum=1)
+    check_int("seed", seed, minimum=0)
     check_env_id(env_id)
     env_kwargs = dict(env_kwargs or {})
     seeds = [int(seed) + i for i in range(int(episodes))]

@@ -24,6 +24,7 @@ import numpy as np
 from agents.envs import check_env_id, make_env
 from agents.evaluate import episode_metrics, point_features, run_episode
 from agents.policies import load_policy
+from vsenvs._checks import check_int
 
 __all__ = ["VIDEO_FORMATS", "check_video_path", "draw_features", "draw_landmarks", "slam_top_view", "side_by_side",
            "record_episode"]
@@ -222,8 +223,7 @@ def record_episode(env_id: str, policy: str, seed: int, out: str | Path, env_kwa
     check_env_id(env_id)
     if not (0.0 < float(scale) <= 2.0):
         raise ValueError(f"scale must be in (0, 2], got {scale!r}")
-    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        raise ValueError(f"every must be a positive integer, got {every!r}")
+    check_int("every", every, minimum=1)
     env = make_env(env_id, env_kwargs)
     try:
         pol = load_policy(policy, env)

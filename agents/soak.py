@@ -260,14 +260,12 @@ def run_soak(steps: int, env_ids: Sequence[str] | None = None, obs_modes: Sequen
         A dict with ``ok``, the counts, the samples, the warm-up and the bounds, and the problems found.
     """
     import vsenvs
-    from vsenvs._checks import check_choice
+    from vsenvs._checks import check_choice, check_int
     from vsenvs.envs.base import OBS_MODES
     from vsenvs.registry import ROBOTS, env_spec
 
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}")
-    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    check_int("steps", steps, minimum=1)
+    check_int("chunk", chunk, minimum=1)
     env_ids = tuple(vsenvs.ENV_IDS if not env_ids else env_ids)
     obs_modes = tuple(OBS_MODES if not obs_modes else obs_modes)
     robots = tuple(robots or ())

@@ -41,6 +41,7 @@ import gymnasium as gym
 import numpy as np
 
 import vsenvs
+from vsenvs._checks import check_int
 from vsenvs.envs.base import OBS_MODES
 from vsenvs.registry import ALL_ROBOTS, env_spec
 
@@ -228,8 +229,7 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
             if value not in known:
                 raise ValueError(f"{name} must be among {', '.join(known)}; got {value!r}")
     for name in ("steps", "repeats", "num_envs"):
-        if getattr(config, name) < 1:
-            raise ValueError(f"{name} must be a positive integer, got {getattr(config, name)!r}")
+        check_int(name, getattr(config, name), minimum=1)
     photometric = "vsenvs/PhotometricServo-v0"
     sizes = [_photometric_size(t) for t in config.photometric_sizes] if photometric in config.env_ids else []
     runners: dict[str, Callable[[], dict[str, float]]] = {}

@@ -40,6 +40,7 @@ from agents.envs import check_env_kwargs, env_slug
 from agents.policies import algo_class, load_model, load_vecnormalize, parse_policy_spec, vecnormalize_path
 from agents.residual import DEFAULT_SCALE, parse_algo_spec
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
+from vsenvs._checks import check_int
 from vsenvs.registry import env_spec
 
 __all__ = [
@@ -224,12 +225,6 @@ def _action_noise(spec: Any, n_actions: int) -> Any:
     return classes[kind](mean=np.zeros(n_actions), sigma=std * np.ones(n_actions))
 
 
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
 def _observation_defaults(obs_mode: Any, hp: dict[str, Any], given: Mapping[str, Any]) -> None:
     """The policy and normalisation for image observations, unless given by ``--hyperparams``: ``obs_mode=rgb`` ->
     ``CnnPolicy`` (NatureCNN; images scaled to [0, 1] by stable-baselines3) and no VecNormalize; ``obs_mode=both``
@@ -270,10 +265,10 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     hp = merge_dicts(hp, args.hyperparams or {})
     if args.hyperparams:
         source += " + --hyperparams"
-    n_timesteps = _positive_int("timesteps", args.timesteps if args.timesteps is not None else
-                                hp.pop("n_timesteps", 100_000))
+    n_timesteps = check_int("timesteps", args.timesteps if args.timesteps is not None else
+                            hp.pop("n_timesteps", 100_000), minimum=1)
     hp.pop("n_timesteps", None)
-    n_envs = _positive_int("n_envs", args.n_envs if args.n_envs is not None else hp.pop("n_envs", 1))
+    n_envs = check_int("n_envs", args.n_envs if args.n_envs is not None else hp.pop("n_envs", 1), minimum=1)
     hp.pop("n_envs", None)
     file_env_kwargs = hp.pop("env_kwargs", None) or {}
     if not isinstance(file_env_kwargs, Mapping):
@@ -539,11 +534,9 @@ def plan_run(args: TrainArgs, command: str | None = None, check_folder: bool = T
     if args.vec_env not in ("dummy", "subproc"):
         raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {args.vec_env!r}")
     for name in ("checkpoint_freq", "torch_threads"):
-        _positive_int(name, getattr(args, name))
-    if isinstance(args.eval_episodes, bool) or not isinstance(args.eval_episodes, int) or args.eval_episodes < 0:
-        raise ValueError(f"eval_episodes must be a non-negative integer, got {args.eval_episodes!r}")
-    if isinstance(args.seed, bool) or not isinstance(args.seed, int) or args.seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {args.seed!r}")
+        check_int(name, getattr(args, name), minimum=1)
+    check_int("eval_episodes", args.eval_episodes, minimum=0)
+    check_int("seed", args.seed, minimum=0)
     config = resolve_config(args)
     eval_specs = _eval_specs(args) if args.eval_episodes > 0 else []
     probe = _make_env(config)  # a bad env kwarg value (or a residual baseline that does not fit) raises here

@@ -17,7 +17,7 @@ import numpy as np
 from baselines import laws
 from baselines._base import BaselinePolicy, env_family
 from baselines.observability import GRADIENT_MODES, has_observability, observability_gradient
-from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
+from vsenvs._checks import as_array, check_choice, check_int, check_nonnegative, check_positive
 from vsenvs.registry import KINDS
 
 __all__ = [
@@ -162,9 +162,7 @@ class RandomPolicy(BaselinePolicy):
 
     def __init__(self, env: Any, seed: int | None = None) -> None:
         super().__init__(env, **self.non_default(locals()))
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
-        self.seed = seed
+        self.seed = None if seed is None else check_int("seed", seed, minimum=0)
         self.rng = np.random.default_rng(seed)
         space = env.action_space
         self._low = np.asarray(space.low, dtype=np.float64)

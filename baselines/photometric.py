@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from baselines._base import BaselinePolicy, choice
-from vsenvs._checks import check_nonnegative, check_positive
+from vsenvs._checks import check_int, check_nonnegative, check_positive
 from vsenvs.features.luminance import GRADIENT_METHODS, LuminanceFeature
 
 __all__ = ["PhotometricVSPolicy", "INTERACTIONS"]
@@ -52,10 +52,7 @@ class PhotometricVSPolicy(BaselinePolicy):
         self.gain = check_positive("gain", gain)
         self.mu = check_nonnegative("mu", mu)
         self.mu_final = check_nonnegative("mu_final", mu_final)
-        if isinstance(switch_iteration, bool) or not isinstance(switch_iteration, (int, np.integer)) \
-                or switch_iteration < 0:
-            raise ValueError(f"switch_iteration must be an integer >= 0, got {switch_iteration!r}")
-        self.switch_iteration = int(switch_iteration)
+        self.switch_iteration = check_int("switch_iteration", switch_iteration, minimum=0)
         self.interaction = choice("interaction", interaction, INTERACTIONS)
         if not isinstance(normalized, (bool, np.bool_)):
             raise ValueError(f"normalized must be True or False, got {normalized!r}")

@@ -11,8 +11,8 @@ from numbers import Integral
 
 import numpy as np
 
-__all__ = ["as_array", "check_choice", "check_positive", "check_nonnegative", "check_option_keys", "check_size",
-           "check_action"]
+__all__ = ["as_array", "check_choice", "check_positive", "check_nonnegative", "check_int", "check_option_keys",
+           "check_size", "check_action"]
 
 
 def as_array(name: str, value: object, shape: Sequence[int | None] | None = None) -> np.ndarray:
@@ -70,6 +70,38 @@ def check_nonnegative(name: str, value: object) -> float:
         raise ValueError(f"{name} must be a non-negative number, got {value!r}") from exc
     if not np.isfinite(v) or v < 0.0:
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def check_int(name: str, value: object, *, minimum: int | None = None, maximum: int | None = None) -> int:
+    """Check that ``value`` is an integer in ``[minimum, maximum]`` (either bound may be ``None``) and return it as int.
+
+    Python and numpy integers are accepted. Floats are refused, even integral-valued ones (``3.0``): a count, an
+    index or a seed is counted, not measured, and a float where one is expected is a caller's mistake worth
+    reporting (the same rule as :func:`check_size`). Booleans, NaN, strings and every other type are refused too.
+
+    Args:
+        name: the argument's name as the user spelled it, used in the message.
+        value: the value to check.
+        minimum: smallest accepted value, inclusive (``None``: no lower bound).
+        maximum: largest accepted value, inclusive (``None``: no upper bound).
+
+    Raises:
+        ValueError: ``"{name} must be an integer in [minimum, maximum], got {value!r}"`` (or ``>= minimum``,
+            ``<= maximum``, or just ``an integer`` when a bound is absent).
+    """
+    ok = isinstance(value, Integral) and not isinstance(value, (bool, np.bool_))
+    v = int(value) if ok else 0  # type: ignore[call-overload]
+    if not ok or (minimum is not None and v < minimum) or (maximum is not None and v > maximum):
+        if minimum is not None and maximum is not None:
+            expected = f"an integer in [{minimum}, {maximum}]"
+        elif minimum is not None:
+            expected = f"an integer >= {minimum}"
+        elif maximum is not None:
+            expected = f"an integer <= {maximum}"
+        else:
+            expected = "an integer"
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
     return v
 
 

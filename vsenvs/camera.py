@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from vsenvs._checks import as_array, check_positive
+from vsenvs._checks import as_array, check_int, check_positive
 from vsenvs.geometry import check_pose
 
 __all__ = ["PinholeCamera", "Projection", "gl_view_matrix", "DEFAULT_WIDTH", "DEFAULT_HEIGHT", "DEFAULT_FOV_Y_DEG"]
@@ -95,11 +95,7 @@ class PinholeCamera:
         for name in ("cx", "cy"):
             as_array(name, getattr(self, name), ())
         for name in ("width", "height"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
-                raise ValueError(f"{name} must be a positive integer number of pixels, got {value!r}")
-        object.__setattr__(self, "width", int(self.width))
-        object.__setattr__(self, "height", int(self.height))
+            object.__setattr__(self, name, check_int(name, getattr(self, name), minimum=1))
         for name in ("fx", "fy", "cx", "cy"):
             object.__setattr__(self, name, float(getattr(self, name)))
         focal, centre = np.array([self.fx, self.fy]), np.array([self.cx, self.cy])
@@ -142,9 +138,7 @@ class PinholeCamera:
 
     def scaled(self, width: int, height: int) -> PinholeCamera:
         """The same field of view at another image size (pixel-centre convention kept)."""
-        for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
-                raise ValueError(f"{name} must be a positive integer number of pixels, got {value!r}")
+        width, height = check_int("width", width, minimum=1), check_int("height", height, minimum=1)
         sx, sy = width / self.width, height / self.height
         return PinholeCamera(fx=self.fx * sx, fy=self.fy * sy, cx=(self.cx + 0.5) * sx - 0.5,
                              cy=(self.cy + 0.5) * sy - 0.5, width=width, height=height)

@@ -38,7 +38,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba import njit
 
-from vsenvs._checks import check_choice
+from vsenvs._checks import check_choice, check_int
 from vsenvs.envs.base import REWARD_TERMS, VisualServoEnv, _action_twist, end_rows
 from vsenvs.envs.ibvs_reach import DEFAULT_CDMO, SQUARE_POINTS, IBVSReachEnv, _image_error, draw_cMo, target_geometry
 from vsenvs.envs.measure import _project, measure_world_points
@@ -171,9 +171,7 @@ def make_vec(env_id: str, num_envs: int, robot: str = "free", autoreset_mode: st
     check_choice("env_id", env_id, SUPPORTED_ENV_IDS)
     check_choice("robot", robot, ("free",))
     mode = check_choice("autoreset_mode", autoreset_mode, ("next_step", "same_step"))
-    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-    return BatchedPointDepthEnv(int(num_envs), _MODES[mode], env_id=env_id, **kwargs)
+    return BatchedPointDepthEnv(check_int("num_envs", num_envs, minimum=1), _MODES[mode], env_id=env_id, **kwargs)
 
 
 

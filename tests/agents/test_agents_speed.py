@@ -51,7 +51,7 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     (["--env-ids", "vsenvs/Nope-v0"], "env_ids must be among vsenvs/PointDepth-v0"),
     (["--robots", "ur5"], "robots must be among panda, free"),
     (["--vector-envs", "vsenvs/SphereRadius-v0"], "vector_envs must be among"),
-    (["--steps", "0"], "steps must be a positive integer"),
+    (["--steps", "0"], "steps must be an integer >= 1, got 0"),
 ])
 def test_speed_rejects_bad_arguments_before_measuring(tmp_path, capsys, args, match):
     with pytest.raises(SystemExit) as exc:

@@ -25,6 +25,7 @@ from vsenvs._checks import (
     as_array,
     check_action,
     check_choice,
+    check_int,
     check_nonnegative,
     check_option_keys,
     check_positive,
@@ -273,10 +274,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             raise ValueError("measurement='image' is not implemented for ActiveSLAM-v0 (marker detection in the "
                              "rendered image); use measurement='projection'")
         self.render_mode = check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
-        if isinstance(n_landmarks, bool) or not isinstance(n_landmarks, (int, np.integer)) or not (
-                1 <= n_landmarks <= 16):
-            raise ValueError(f"n_landmarks must be an integer in 1..16, got {n_landmarks!r}")
-        self.n_landmarks = int(n_landmarks)
+        self.n_landmarks = check_int("n_landmarks", n_landmarks, minimum=1, maximum=16)
         self.goal_distance = check_positive("goal_distance", goal_distance)
         self.odometry_noise = check_nonnegative("odometry_noise", odometry_noise)
         self.pixel_noise = check_nonnegative("pixel_noise", pixel_noise)

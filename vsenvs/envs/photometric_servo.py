@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import cv2
 import numpy as np
 
-from vsenvs._checks import as_array, check_size
+from vsenvs._checks import as_array, check_int, check_size
 from vsenvs.camera import PinholeCamera
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.geometry import check_pose, exp_so3, homogeneous, inverse
@@ -144,9 +144,7 @@ class PhotometricServoEnv(VisualServoEnv):
         if np.any(disp < 0.0):
             raise ValueError(f"initial_displacement must be (t_max m, r_max deg) >= 0, got {disp.tolist()}")
         self.initial_displacement = (float(disp[0]), float(disp[1]))
-        if isinstance(texture_seed, bool) or not isinstance(texture_seed, (int, np.integer)) or texture_seed < 0:
-            raise ValueError(f"texture_seed must be a non-negative integer, got {texture_seed!r}")
-        self.texture_seed = int(texture_seed)
+        self.texture_seed = check_int("texture_seed", texture_seed, minimum=0)
         super().__init__(camera=VISP_CAMERA if camera is None else camera, measurement=measurement, **kwargs)
         if self.measurement != "image":
             raise ValueError("PhotometricServo measures the image itself: measurement must be 'image', "
@@ -158,11 +156,8 @@ class PhotometricServoEnv(VisualServoEnv):
             self.feature_camera = self.camera.scaled(width=w, height=h)
         fc = self.feature_camera
         b = max(3, int(round(10 * fc.width / 320))) if border is None else border
-        if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 3 or 2 * b >= min(fc.width,
-                                                                                                   fc.height) - 8:
-            raise ValueError(f"border must be an integer >= 3 leaving pixels in the {fc.width} x {fc.height} "
-                             f"feature image, got {border!r}")
-        self.border = int(b)
+        # 2 border < min(width, height) - 8: the border leaves pixels in the feature image.
+        self.border = check_int("border", b, minimum=3, maximum=(min(fc.width, fc.height) - 9) // 2)
         self.plane_size = PLANE_SIZE
         scales = texture_scales(fc)
         # Texels of 1/32 of the finest scale (1/16 of a feature pixel), at most 12 million: TinyRenderer looks up

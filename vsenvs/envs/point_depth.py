@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from vsenvs._checks import as_array, check_choice
+from vsenvs._checks import as_array, check_choice, check_int
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import measure_markers
@@ -109,9 +109,7 @@ class PointDepthEnv(VisualServoEnv):
 
     def __init__(self, n_points: int = 1, observer: str = "active-sfm", observer_gain: float | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
-            raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
-        self.n_points = int(n_points)
+        self.n_points = check_int("n_points", n_points, minimum=1)
         self.observer_kind = check_choice("observer", observer, observers.POINT_OBSERVERS)
         self.observer_gain = observer_gain
         super().__init__(**kwargs)

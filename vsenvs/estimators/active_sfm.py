@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from vsenvs._checks import as_array, check_nonnegative, check_positive
+from vsenvs._checks import as_array, check_int, check_nonnegative, check_positive
 from vsenvs.estimators.point_kernels import mode_rate, rate_bound, substep_count
 from vsenvs.estimators.sfm_models import SfMModel
 
@@ -89,9 +89,7 @@ class ActiveSfMObserver:
         self.d2 = check_positive("d2", d2)
         self.d1_min = check_nonnegative("d1_min", d1_min)
         self.max_step = check_positive("max_step", max_step)
-        if isinstance(max_substeps, bool) or not isinstance(max_substeps, (int, np.integer)) or max_substeps < 1:
-            raise ValueError(f"max_substeps must be a positive integer, got {max_substeps!r}")
-        self.max_substeps = int(max_substeps)
+        self.max_substeps = check_int("max_substeps", max_substeps, minimum=1)
         self._H_fixed = self._check_H(H)
         self._h_max_fixed = float(np.linalg.eigvalsh(self._H_fixed)[-1]) if self._H_fixed is not None else 0.0
         self._chi: np.ndarray | None = None

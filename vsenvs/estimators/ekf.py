@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from vsenvs._checks import as_array, check_positive
+from vsenvs._checks import as_array, check_int, check_positive
 
 __all__ = ["PointDepthEKF"]
 
@@ -54,9 +54,7 @@ class PointDepthEKF:
         q_chi: float = 1e-4,
         max_step: float = 0.005,
     ) -> None:
-        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
-            raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
-        self.n_points = int(n_points)
+        self.n_points = check_int("n_points", n_points, minimum=1)
         self.measurement_std = check_positive("measurement_std", measurement_std)
         self.q_s = check_positive("q_s", q_s)
         self.q_chi = check_positive("q_chi", q_chi)

@@ -43,7 +43,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
+from vsenvs._checks import as_array, check_choice, check_int, check_nonnegative, check_positive
 from vsenvs.estimators.point_kernels import (
     plane_fit,
     points_rhs,
@@ -330,9 +330,7 @@ class PerspectivePointsModel(SfMModel):
     has_compiled_update = True
 
     def __init__(self, n_points: int = 1) -> None:
-        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
-            raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
-        n = int(n_points)
+        n = check_int("n_points", n_points, minimum=1)
         super().__init__(m=2 * n, p=n, measurement_shape=(n, 2))
         self.n_points = n
         self._ar = np.arange(n)
@@ -717,10 +715,8 @@ class PlaneMomentsModel(SfMModel):
     name = "plane-moments"
 
     def __init__(self, n_points: int = 4, kind: str = "dense") -> None:
-        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
-            raise ValueError(f"n_points must be an integer >= 3, got {n_points!r}")
+        self.n_points = check_int("n_points", n_points, minimum=3)
         self.kind = str(check_choice("kind", kind, MOMENT_KINDS))
-        self.n_points = int(n_points)
         super().__init__(m=5, p=3, measurement_shape=(self.n_points, 2))
 
     def check_measurement(self, s: object, name: str = "s") -> np.ndarray:

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vsenvs._checks import check_choice
+from vsenvs._checks import check_choice, check_int
 from vsenvs.camera import PinholeCamera
 
 __all__ = [
@@ -250,11 +250,8 @@ class LuminanceFeature:
 
 
 def _check_border(border: object, camera: PinholeCamera) -> int:
-    if isinstance(border, bool) or not isinstance(border, (int, np.integer)) or border < 3:
-        raise ValueError(f"border must be an integer >= 3 (the derivative filter's half width), got {border!r}")
-    if 2 * int(border) >= min(camera.width, camera.height) - 1:
-        raise ValueError(f"border must leave pixels in a {camera.width} x {camera.height} image, got {border}")
-    return int(border)
+    # at least the derivative filter's half width (3), and 2 border < min(width, height) - 1: pixels are left.
+    return check_int("border", border, minimum=3, maximum=(min(camera.width, camera.height) - 2) // 2)
 
 
 def pixel_grid(camera: PinholeCamera, border: int = DEFAULT_BORDER) -> tuple[np.ndarray, np.ndarray]:

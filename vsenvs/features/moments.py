@@ -29,7 +29,7 @@ from math import comb
 
 import numpy as np
 
-from vsenvs._checks import as_array
+from vsenvs._checks import as_array, check_int
 from vsenvs.features._validate import inverse_depth_plane_abc, plane_abcd
 
 __all__ = [
@@ -69,9 +69,7 @@ def inverse_depth_plane(plane: np.ndarray) -> np.ndarray:
 
 
 def _check_order(name: str, order: object) -> int:
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
-        raise ValueError(f"{name} must be a non-negative integer, got {order!r}")
-    return int(order)
+    return check_int(name, order, minimum=0)
 
 
 def _triangular_mask(order: int) -> np.ndarray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsenvs._checks import as_array, check_positive
+from vsenvs._checks import as_array, check_int, check_positive
 
 __all__ = [
     "SPHERE_FREQUENCY",
@@ -104,9 +104,7 @@ def _frozen(a: np.ndarray, dtype: type = np.float64) -> np.ndarray:
 
 
 def _check_count(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    return check_int(name, value, minimum=minimum)
 
 
 def _icosahedron() -> tuple[np.ndarray, np.ndarray]:

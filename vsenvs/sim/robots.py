@@ -53,7 +53,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from vsenvs._checks import as_array, check_choice, check_positive
+from vsenvs._checks import as_array, check_choice, check_int, check_positive
 from vsenvs.geometry import check_pose, homogeneous, inverse, log_se3, rotation_about
 from vsenvs.registry import CONTROL_MODES, ROBOTS
 from vsenvs.se3_kernels import integrate_in_turn, integrate_twists, rigid_between, se3_exp, se3_log
@@ -257,10 +257,7 @@ class PandaRobot:
         if vs > 1.0:
             raise ValueError(f"velocity_scale must be in (0, 1], got {velocity_scale!r}")
         self.physics_rate_hz = check_positive("physics_rate_hz", physics_rate_hz)
-        if isinstance(corrector_iterations, bool) or not isinstance(corrector_iterations, (int, np.integer)) \
-                or not 0 <= corrector_iterations <= 10:
-            raise ValueError(f"corrector_iterations must be an integer in [0, 10], got {corrector_iterations!r}")
-        self.corrector_iterations = int(corrector_iterations)
+        self.corrector_iterations = check_int("corrector_iterations", corrector_iterations, minimum=0, maximum=10)
         self.lower = PANDA_JOINT_LOWER.copy()
         self.upper = PANDA_JOINT_UPPER.copy()
         self.velocity_limits = vs * PANDA_VELOCITY_LIMITS
