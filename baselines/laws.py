@@ -160,8 +160,12 @@ def make_gain(gain: float | Sequence[float] | AdaptiveGain) -> AdaptiveGain:
     if isinstance(gain, (int, float, np.integer, np.floating)):
         return AdaptiveGain.constant(float(gain))
     if isinstance(gain, (tuple, list, np.ndarray)) and len(gain) == 3:
-        l0, linf, slope = (float(g) for g in gain)
-        return AdaptiveGain(l0, linf, slope)
+        try:  # the message names the user's argument, gain, and says which of its entries is wrong
+            l0, linf, slope = (float(g) for g in gain)
+            return AdaptiveGain(l0, linf, slope)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"gain must be a positive number or an (l0, linf, slope0) triple with l0 >= linf > 0 "
+                             f"and slope0 >= 0, got {gain!r} ({exc})") from exc
     raise ValueError(f"gain must be a positive number or an (l0, linf, slope0) triple, got {gain!r}")
 
 

@@ -32,7 +32,16 @@ from vsenvs._checks import (
     check_size,
 )
 from vsenvs.camera import PinholeCamera
-from vsenvs.envs.base import MEASUREMENTS, OBS_MODES, SimulationLifecycle, as_camera, failure_charge, steps_left
+from vsenvs.envs.base import (
+    MEASUREMENTS,
+    OBS_MODES,
+    SimulationLifecycle,
+    as_camera,
+    check_dt,
+    check_reward_weights,
+    failure_charge,
+    steps_left,
+)
 from vsenvs.estimators.ekf_slam import EKFSLAM
 from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
@@ -281,17 +290,14 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         self.max_range = check_positive("max_range", max_range)
         self.robot_radius = check_positive("robot_radius", robot_radius)
         self.goal_tolerance = check_positive("goal_tolerance", goal_tolerance)
-        self.dt = check_positive("dt", dt)
+        self.dt = check_dt(dt)
         self.max_linear_velocity = check_positive("max_linear_velocity", max_linear_velocity)
         self.max_angular_velocity = check_positive("max_angular_velocity", max_angular_velocity)
         self.camera = as_camera(camera)
         self.image_size = check_size("image_size (height, width)", image_size, 2, minimum=36)
         self.obs_camera = self.camera.scaled(width=self.image_size[1], height=self.image_size[0])
-        weights = dict(self.default_reward_weights)
-        for key, value in (reward_weights or {}).items():
-            check_choice("reward_weights key", key, self.reward_term_names)
-            weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
-        self.reward_weights = weights
+        self.reward_weights = check_reward_weights(reward_weights, self.default_reward_weights,
+                                                   self.reward_term_names)
 
         self.sim = Simulation()
         self.robot = DiffDriveRobot(self.sim, odometry_noise=self.odometry_noise)

@@ -31,7 +31,7 @@ step on the Panda makes no PyBullet call (tests/envs/test_step_path.py).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -63,6 +63,9 @@ __all__ = [
     "MEASUREMENTS",
     "CONTROL_MODES",
     "REWARD_TERMS",
+    "MAX_DT",
+    "check_dt",
+    "check_reward_weights",
     "failure_charge",
     "steps_left",
     "reward_row",
@@ -74,6 +77,43 @@ __all__ = [
 
 OBS_MODES = ("features", "rgb", "rgb+features")
 MEASUREMENTS = ("projection", "image")
+#: the longest control period (s) an environment accepts: an observer or a filter integrated over seconds per step
+#: diverges (measured: dt = 1e9).
+MAX_DT = 1.0
+
+
+def check_dt(dt: object, max_dt: float = MAX_DT) -> float:
+    """``dt`` as a control period in ``(0, max_dt]`` seconds (every environment's one check of ``dt``).
+
+    Raises:
+        ValueError: naming ``dt``, the accepted range and the value given.
+    """
+    value = check_positive("dt", dt)
+    if value > max_dt:
+        raise ValueError(f"dt must be a control period in (0, {max_dt:g}] s, got {dt!r}")
+    return value
+
+
+def check_reward_weights(reward_weights: object, defaults: Mapping[str, float],
+                         names: tuple[str, ...]) -> dict[str, float]:
+    """The environment's reward weights: ``defaults`` updated by the user's ``reward_weights`` (a mapping or None).
+
+    Args:
+        reward_weights: the user's weights by term name, each a finite number >= 0; None keeps the defaults.
+        defaults: the environment's default weight of each term.
+        names: the names of the environment's reward terms (the accepted keys).
+
+    Raises:
+        ValueError: ``reward_weights`` not a mapping, an unknown term name, or a weight that is not >= 0.
+    """
+    if reward_weights is not None and not isinstance(reward_weights, Mapping):
+        raise ValueError(f"reward_weights must be a dict of term name -> weight >= 0 (terms: {', '.join(names)}), "
+                         f"got {reward_weights!r}")
+    weights = dict(defaults)
+    for key, value in (reward_weights or {}).items():
+        check_choice("reward_weights key", key, names)
+        weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
+    return weights
 
 
 @dataclass(slots=True)
@@ -116,6 +156,8 @@ def as_camera(camera: PinholeCamera | dict | None) -> PinholeCamera:
                 "camera must be a PinholeCamera, a dict of fx, fy, cx, cy, width, height, or a dict of "
                 f"width, height, fov_y_deg; got keys {sorted(keys)}"
             ) from exc
+        except ValueError as exc:  # a bad field: the message names the key, prefixed by the user's argument
+            raise ValueError(f"camera: {exc}") from exc
     raise ValueError(f"camera must be a PinholeCamera or a dict, got {type(camera).__name__}")
 
 
@@ -282,7 +324,7 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
                                                           "visibility": 50.0}
     default_dt: ClassVar[float] = 0.04
     #: the longest control period accepted (s).
-    max_dt: ClassVar[float] = 1.0
+    max_dt: ClassVar[float] = MAX_DT
     default_max_linear_velocity: ClassVar[float] = 0.1
     default_max_angular_velocity: ClassVar[float] = 0.5
     #: relative estimation error under which the estimate counts as converged.
@@ -326,9 +368,7 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         self.measurement = check_choice("measurement", measurement, MEASUREMENTS)
         self.control_mode = check_choice("control_mode", control_mode, CONTROL_MODES)
         self.render_mode = check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
-        self.dt = check_positive("dt", self.default_dt if dt is None else dt)
-        if self.dt > self.max_dt:  # an observer integrated over seconds per step diverges (measured: dt = 1e9)
-            raise ValueError(f"dt must be a control period in (0, {self.max_dt:g}] s, got {dt!r}")
+        self.dt = check_dt(self.default_dt if dt is None else dt, self.max_dt)
         self.pixel_noise = check_nonnegative("pixel_noise", pixel_noise)
         vmax = self.default_max_linear_velocity if max_linear_velocity is None else max_linear_velocity
         wmax = self.default_max_angular_velocity if max_angular_velocity is None else max_angular_velocity
@@ -347,10 +387,7 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         size = check_size("image_size (height, width)", image_size, 2, minimum=36)
         self.image_size = size
         self.obs_camera = self.camera.scaled(width=size[1], height=size[0])
-        weights = dict(self.default_reward_weights)
-        for key, value in (reward_weights or {}).items():
-            check_choice("reward_weights key", key, self.reward_term_names)
-            weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
+        weights = check_reward_weights(reward_weights, self.default_reward_weights, self.reward_term_names)
         self.reward_weights = weights
         if type(self)._reward_terms is VisualServoEnv._reward_terms and self.reward_term_names != REWARD_TERMS:
             raise TypeError(f"{type(self).__name__} renames the reward terms {REWARD_TERMS} of reward_row to "

@@ -152,7 +152,7 @@ class MobileServoEnv(VisualServoEnv):
             raise ValueError("control_mode must be 'kinematic' for robot='diffdrive' (the base is integrated "
                              "exactly), got 'dynamic'")
         self.desired_depth = check_positive("desired_depth", desired_depth)
-        self.observer_gain = observer_gain
+        self.observer_gain = None if observer_gain is None else check_positive("observer_gain", observer_gain)
         self._odometry_noise = odometry_noise
         super().__init__(robot=robot, control_mode=control_mode, **kwargs)
         self._J = self.robot.camera_jacobian()

@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from vsenvs._checks import as_array, check_choice, check_int
+from vsenvs._checks import as_array, check_choice, check_int, check_positive
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import measure_markers
@@ -111,7 +111,7 @@ class PointDepthEnv(VisualServoEnv):
                  **kwargs: Any) -> None:
         self.n_points = check_int("n_points", n_points, minimum=1)
         self.observer_kind = check_choice("observer", observer, observers.POINT_OBSERVERS)
-        self.observer_gain = observer_gain
+        self.observer_gain = None if observer_gain is None else check_positive("observer_gain", observer_gain)
         super().__init__(**kwargs)
         self.structure_model = observers.point_model(self.n_points)
         self._cP0 = np.zeros((self.n_points, 3))

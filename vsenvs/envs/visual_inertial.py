@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from vsenvs._checks import check_choice
+from vsenvs._checks import check_choice, check_positive
 from vsenvs.envs.base import Measurement, VisualServoEnv, failure_charge, steps_left
 from vsenvs.envs.measure import measure_markers
 from vsenvs.estimators.attitude import VisualInertialEstimate, VisualInertialObserver
@@ -110,9 +110,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
 
     def __init__(self, imu_rate: float = 200.0, imu_noise: bool = True, variable_k3: bool = True,
                  **kwargs: Any) -> None:
-        self.imu_rate = float(imu_rate)
-        if not np.isfinite(self.imu_rate) or self.imu_rate <= 0.0:
-            raise ValueError(f"imu_rate must be a positive number of Hz, got {imu_rate!r}")
+        self.imu_rate = check_positive("imu_rate", imu_rate)
         self.imu_noise = bool(check_choice("imu_noise", imu_noise, (True, False)))
         self.variable_k3 = bool(check_choice("variable_k3", variable_k3, (True, False)))
         super().__init__(**kwargs)
