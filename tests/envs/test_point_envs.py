@@ -160,8 +160,11 @@ def test_bad_pose_option_raises() -> None:
 
 
 def test_initial_factor_is_log_uniform_on_both_sides_with_the_documented_draws() -> None:
-    from vsenvs.envs.point_depth import draw_initial_factor
+    from vsenvs.envs import point_depth
+    from vsenvs.envs.observers import draw_initial_factor
 
+    # it lives with the observers; the public name of point_depth (in its __all__) is the same function
+    assert point_depth.draw_initial_factor is draw_initial_factor and "draw_initial_factor" in point_depth.__all__
     for seed in range(50):
         rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
         f = draw_initial_factor(rng, 5)

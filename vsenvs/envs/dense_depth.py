@@ -10,7 +10,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
 from vsenvs.envs.base import Measurement, VisualServoEnv
-from vsenvs.envs.point_depth import draw_initial_factor
+from vsenvs.envs.observers import draw_initial_factor
 from vsenvs.estimators.dense import DenseDepthObserver, observability_matrix
 from vsenvs.geometry import exp_so3, homogeneous
 from vsenvs.sim import procedural_texture

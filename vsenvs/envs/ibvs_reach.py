@@ -12,7 +12,8 @@ from numba import njit
 from vsenvs._checks import as_array
 from vsenvs.camera import PinholeCamera
 from vsenvs.envs.base import Measurement
-from vsenvs.envs.point_depth import PointDepthEnv, draw_initial_factor
+from vsenvs.envs.observers import draw_initial_factor
+from vsenvs.envs.point_depth import PointDepthEnv
 from vsenvs.geometry import check_pose, exp_so3, inverse
 from vsenvs.se3_kernels import rigid_between
 

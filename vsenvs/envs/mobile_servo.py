@@ -11,7 +11,6 @@ from vsenvs._checks import as_array, check_action, check_positive
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, measure_world_points
-from vsenvs.envs.point_depth import draw_initial_factor
 from vsenvs.estimators.point_kernels import points_sigma_min
 from vsenvs.registry import MOBILE_ROBOTS
 from vsenvs.sim import look_at
@@ -300,7 +299,7 @@ class MobileServoEnv(VisualServoEnv):
                 raise ValueError(f"options['initial_depth'] must be > 0 (m), got {Z0}")
             chi0 = np.array([1.0 / Z0])
         else:
-            chi0 = (1.0 / Z) * draw_initial_factor(self.np_random, 1)
+            chi0 = (1.0 / Z) * observers.draw_initial_factor(self.np_random, 1)
         gain = DEFAULT_MOBILE_ALPHA if self.observer_gain is None else self.observer_gain
         self.observer = observers.make_point_observer("active-sfm", 1, self._meas.s, chi0, gain=gain,
                                                       pixel_noise=self.pixel_noise, camera=self.camera)

@@ -10,12 +10,24 @@ from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.ekf import PointDepthEKF
 from vsenvs.estimators.sfm_models import PerspectivePointsModel, SfMModel
 
-__all__ = ["POINT_OBSERVERS", "DEFAULT_POINT_ALPHA", "point_model", "make_point_observer", "point_chi"]
+__all__ = ["POINT_OBSERVERS", "DEFAULT_POINT_ALPHA", "draw_initial_factor", "point_model", "make_point_observer",
+           "point_chi"]
 
 POINT_OBSERVERS = ("active-sfm", "ekf")
 #: alpha of the active-SfM point observer: at 0.1 m/s lateral speed (sigma^2 = 0.01 /s^2) the assigned error
 #: response has natural frequency sqrt(alpha) sigma = 4.5 rad/s (settling in about 1 s).
 DEFAULT_POINT_ALPHA = 2000.0
+
+
+_SIGNS = np.array([-1.0, 1.0])
+
+
+def draw_initial_factor(rng: np.random.Generator, size: int) -> np.ndarray:
+    """Multiplicative error (size,) of an observer's initial estimate: log-uniform in [1/2, 1/1.25] U [1.25, 2],
+    independently (the start of every estimation environment: the true value times this factor)."""
+    mag = np.exp(rng.uniform(np.log(1.25), np.log(2.0), size=size))
+    sign = _SIGNS[rng.integers(0, 2, size=size)]  # the draws of rng.choice(_SIGNS, size), at half its cost
+    return mag**sign
 
 
 def point_model(n_points: int) -> PerspectivePointsModel:
@@ -64,11 +76,9 @@ def make_radius_observer(model: SfMModel, radius: float, options: dict, rng: np.
     """The active-SfM observer of one inverse radius chi = 1/R (sphere, cylinder), reset from ``options`` or drawn.
 
     ``options["initial_estimate"]`` (one 1/R-hat > 0, in 1/m) sets the initial estimate; otherwise it is the true
-    one times :func:`~vsenvs.envs.point_depth.draw_initial_factor`. ``s0`` is the first measurement (ignored when
-    not finite: the target was not seen).
+    one times :func:`draw_initial_factor`. ``s0`` is the first measurement (ignored when not finite: the target
+    was not seen).
     """
-    from vsenvs.envs.point_depth import draw_initial_factor
-
     if "initial_estimate" in options:
         chi0 = np.atleast_1d(as_array("options['initial_estimate']", options["initial_estimate"]))
         if chi0.shape != (1,) or chi0[0] <= 0.0:

@@ -11,7 +11,6 @@ from vsenvs._checks import as_array, check_choice, check_positive
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, marker_mask, measure_markers, polygon_corners
-from vsenvs.envs.point_depth import draw_initial_factor
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.estimators.sfm_models import PlaneMomentsModel, PlanePointsModel
 from vsenvs.geometry import check_pose, exp_so3, rotation_about
@@ -267,7 +266,7 @@ class PlaneStructureEnv(VisualServoEnv):
             if self.features == "points" and np.any(chi0 <= 0.0):
                 raise ValueError(f"options['initial_estimate'] must hold inverse depths > 0, got {chi0.tolist()}")
         else:
-            chi0 = chi * draw_initial_factor(self.np_random, p)
+            chi0 = chi * observers.draw_initial_factor(self.np_random, p)
         if self.features == "points":
             default = observers.DEFAULT_PLANE_POINTS_ALPHA
         else:

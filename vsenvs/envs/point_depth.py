@@ -18,14 +18,8 @@ __all__ = ["PointDepthEnv", "draw_initial_factor"]
 MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)
 
 
-def draw_initial_factor(rng: np.random.Generator, size: int) -> np.ndarray:
-    """Multiplicative error of the initial estimate: log-uniform in [1/2, 1/1.25] U [1.25, 2], independently."""
-    mag = np.exp(rng.uniform(np.log(1.25), np.log(2.0), size=size))
-    sign = _SIGNS[rng.integers(0, 2, size=size)]  # the draws of rng.choice(_SIGNS, size), at half its cost
-    return mag**sign
-
-
-_SIGNS = np.array([-1.0, 1.0])
+#: re-exported (public since v0): the draw lives with the observers, whose initial estimate it sets.
+draw_initial_factor = observers.draw_initial_factor
 
 
 @njit(cache=True)
