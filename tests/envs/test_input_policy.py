@@ -78,3 +78,13 @@ def test_a_baseline_whose_law_returns_nan_raises_naming_the_law():
     with pytest.raises(ValueError, match="baseline 'active-sfm'"):
         policy.predict(None, info=info)
     env.close()
+
+
+def test_every_environment_bounds_dt_by_one_second(env):
+    """One bound of the control period for all (vsenvs.envs.base.check_dt): ActiveSLAM accepted dt = 5 s."""
+    env_id, robot = env.spec.id, env.unwrapped.robot_name
+    for dt in (1.5, 5.0):
+        with pytest.raises(ValueError, match=rf"^dt must be a control period in \(0, 1\] s, got {dt}"):
+            gym.make(env_id, robot=robot, dt=dt)
+    # the bound itself is accepted (with speeds that keep a metre and a radian per step: the other bound on dt)
+    gym.make(env_id, robot=robot, dt=1.0, max_linear_velocity=0.5, max_angular_velocity=0.5).close()

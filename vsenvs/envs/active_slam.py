@@ -220,7 +220,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     corridor: driving straight to the goal does not hit a post, turning away from it may). The EKF starts at the
     true start pose (the map frame is the world frame) with covariance ``1e-6 I`` and an empty map; the landmarks
     in view are initialised at the reset. Options: ``landmarks`` ((N, 2) post positions, m), ``goal`` ((2,), m),
-    ``pose`` ((3,) start pose).
+    ``pose`` ((3,) start pose). Given landmarks are refused (``ValueError`` naming the options) when two posts are
+    inside each other, a post stands where the robot starts (closer than ``robot_radius`` + the post's radius), or
+    the goal is inside a post or so close to one that no point within ``goal_tolerance`` of it is clear.
 
     ## Episode end
 
@@ -380,6 +382,36 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             pts.append(np.array([rng.uniform(0.8, self.goal_distance + 0.5), rng.uniform(-2.5, 2.5)]))
         self._landmarks = np.array(pts)
 
+    def _check_landmarks(self, options: dict[str, Any]) -> None:
+        """Refuse given posts that are physically impossible: two posts inside each other, a post where the robot
+        stands at the start (an immediate collision), or a goal the robot cannot reach without touching a post
+        (every point within ``goal_tolerance`` of the goal within ``clearance_radius`` of it: a goal inside a post
+        among them)."""
+        posts = self._landmarks
+        for i in range(len(posts)):
+            for j in range(i):
+                d = float(np.linalg.norm(posts[i] - posts[j]))
+                if d < 2.0 * self.post_radius:
+                    raise ValueError(f"options['landmarks'] puts the posts of landmarks {j} and {i} inside each other "
+                                     f"(centres {d:.4g} m apart < 2 post radii = {2.0 * self.post_radius:g} m)")
+        start, goal = self._start[:2], self._goal
+        where = " and ".join(f"options[{k!r}]" for k in ("landmarks", "pose") if k in options)
+        verb = "put" if " and " in where else "puts"
+        gap = np.linalg.norm(posts - start, axis=1)
+        i = int(np.argmin(gap))
+        if gap[i] < self.clearance_radius:
+            raise ValueError(f"{where} {verb} the post of landmark {i} where the robot stands: {gap[i]:.4g} m from the "
+                             f"start {start.tolist()} < robot_radius + post radius = {self.clearance_radius:g} m")
+        where = " and ".join(f"options[{k!r}]" for k in ("landmarks", "goal") if k in options)
+        verb = "put" if " and " in where else "puts"
+        gap = np.linalg.norm(posts - goal, axis=1)
+        i = int(np.argmin(gap))
+        if gap[i] < self.post_radius or gap[i] + self.goal_tolerance <= self.clearance_radius:
+            raise ValueError(f"{where} {verb} the goal {goal.tolist()} {gap[i]:.4g} m from the post of landmark {i}: "
+                             f"{'inside the post' if gap[i] < self.post_radius else 'unreachable'} (the robot "
+                             f"touches a post closer than {self.clearance_radius:g} m and succeeds within "
+                             f"goal_tolerance = {self.goal_tolerance:g} m of the goal)")
+
     def _build_scene(self) -> None:
         self.sim.clear_targets()
         h = self.marker_height
@@ -405,6 +437,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             goal = as_array("options['goal']", options["goal"], (2,)).copy()
         self._start, self._goal = start, goal
         self._draw_landmarks(options)
+        if "landmarks" in options:  # drawn posts keep 1 m from the start and the goal by construction
+            self._check_landmarks(options)
         self._build_scene()
         self.robot.reset(start, rng=rng)
         self.ekf.reset(start, 1e-6 * np.eye(3))

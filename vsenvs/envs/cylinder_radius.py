@@ -226,7 +226,9 @@ class CylinderRadiusEnv(RadiusEstimationEnv):
     ``(cos t cos p, cos t sin p, sin t)``: in-plane angle p uniform in [0, pi), tilt t out of the image plane uniform
     in [-10, 10] degrees. The initial estimate is chi times a factor log-uniform in [1/2, 1/1.25] U [1.25, 2].
     ``reset(options=...)`` accepts ``"point"`` ((3,) camera-frame point of the axis, the middle of the cylinder, m),
-    ``"axis"`` ((3,) camera-frame direction), ``"radius"`` (m) and ``"initial_estimate"`` (chi-hat(0), 1/m).
+    ``"axis"`` ((3,) camera-frame direction), ``"radius"`` (m) and ``"initial_estimate"`` (chi-hat(0), 1/m). A given
+    axis (point and direction) that puts the camera inside the cylinder, or the whole cylinder behind the camera, is
+    refused; one out of view is kept (the episode ends at the first step).
 
     ## Episode end
 
@@ -294,6 +296,12 @@ class CylinderRadiusEnv(RadiusEstimationEnv):
                     raise ValueError(f"options['point'] and options['axis'] put the camera inside the cylinder "
                                      f"(distance to the axis {np.linalg.norm(p):.4g} m <= radius {R} m)")
                 continue
+            # the deepest point of the cylinder (its caps at X +- a L/2, radius R): the cylinder behind the camera
+            # when even it is not in front (a drawn geometry behind is not visible and is drawn again below)
+            z_max = X[2] + 0.5 * CYLINDER_LENGTH * abs(a[2]) + R * math.sqrt(max(1.0 - a[2] * a[2], 0.0))
+            if fixed and z_max < self.min_option_depth:
+                raise ValueError(f"options['point'] and options['axis'] put the whole cylinder behind the camera "
+                                 f"(its deepest point at Z = {z_max:.4g} m < {self.min_option_depth:g} m)")
             # A drawn geometry must be visible; a given axis (point and direction) is kept as it is.
             if fixed or self._visible_geometry(X, a, R):
                 break

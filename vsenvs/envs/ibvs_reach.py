@@ -129,7 +129,8 @@ class IBVSReachEnv(PointDepthEnv):
     Initial depth estimates: one common value for the four points, the true mean depth times a factor
     log-uniform in [1/2, 1/1.25] U [1.25, 2] (a fronto-parallel guess at the wrong distance).
     ``reset(options=...)`` accepts ``"cMo"`` (initial pose of the target in the camera frame), ``"cdMo"`` (desired
-    pose), ``"points"`` ((N, 3) target-frame points) and ``"initial_depths"`` ((N,) m).
+    pose), ``"points"`` ((N, 3) target-frame points) and ``"initial_depths"`` ((N,) m). A pose (or points) that
+    leaves a target point less than 1 cm in front of the camera is refused.
 
     ## Episode end
 
@@ -168,6 +169,16 @@ class IBVSReachEnv(PointDepthEnv):
         return draw_cMo(self.np_random, self.camera, self.model_points, cdMo,
                         lambda cMo: self.robot.can_reach(wMc @ cMo @ inverse(cdMo)))
 
+    def _check_in_front(self, key: str, M: np.ndarray, options: dict[str, Any]) -> None:
+        """Refuse the pose ``M`` of option ``key`` (or of the given points) when a target point is not in front of the
+        camera (Z < ``min_option_depth``): the target behind the camera, or the camera in its plane."""
+        if key in options or "points" in options:
+            Z = (M[:3, :3] @ self.model_points.T).T[:, 2] + M[2, 3]
+            if not np.all(Z >= self.min_option_depth):
+                given = " and ".join(f"options[{k!r}]" for k in (key, "points") if k in options)
+                raise ValueError(f"{given} must put every target point in front of the camera (Z >= "
+                                 f"{self.min_option_depth:g} m), got Z = {Z.tolist()} m for {key}")
+
     def _spawn(self, options: dict[str, Any]) -> None:
         if "points" in options:
             pts = as_array("options['points']", options["points"], (None, 3))
@@ -177,6 +188,7 @@ class IBVSReachEnv(PointDepthEnv):
         else:
             self.model_points = SQUARE_POINTS.copy()
         self.cdMo = check_pose("options['cdMo']", options["cdMo"]) if "cdMo" in options else DEFAULT_CDMO.copy()
+        self._check_in_front("cdMo", self.cdMo, options)  # before drawing cMo from it
         if "cMo" in options:
             cMo = check_pose("options['cMo']", options["cMo"])
         else:
@@ -188,13 +200,7 @@ class IBVSReachEnv(PointDepthEnv):
                     raise
                 raise ValueError(f"options {', '.join(map(repr, given))} leave no initial pose with every point 20 px "
                                  "inside the image and a reachable goal in 1000 draws") from exc
-        for key, M in (("cMo", cMo), ("cdMo", self.cdMo)):
-            Z = (M[:3, :3] @ self.model_points.T).T[:, 2] + M[2, 3]
-            if key in options or "points" in options:
-                if not np.all(Z >= self.min_option_depth):
-                    given = " and ".join(f"options[{k!r}]" for k in (key, "points") if k in options)
-                    raise ValueError(f"{given} must put every target point in front of the camera (Z >= "
-                                     f"{self.min_option_depth:g} m), got Z = {Z.tolist()} m for {key}")
+        self._check_in_front("cMo", cMo, options)
         self._wMo, self._wP, self.desired_features, self.desired_depths = target_geometry(
             self.camera, self.robot.camera_pose(), cMo, self.cdMo, self.model_points)
         self.sim.add_points("points", self._wP, radius=0.008, rgba=(1.0, 0.0, 0.0, 1.0))

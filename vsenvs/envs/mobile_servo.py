@@ -100,7 +100,8 @@ class MobileServoEnv(VisualServoEnv):
     uniform. The initial depth estimate is the true depth times a factor
     log-uniform in [1/2, 1/1.25] U [1.25, 2]. ``reset(options=...)`` accepts ``"base_pose"`` ((3,) x, y, theta
     in the world, m and rad), ``"target"`` ((2,) the post's position on the floor, m) and ``"initial_depth"``
-    (Z-hat(0), m).
+    (Z-hat(0), m). A start from which the marker is not measured in the image is refused: with the default camera,
+    a post behind the camera or inside the base's bumper among them.
 
     With the point features, ``L_s cVe eJe`` is invertible over this whole distribution: the non-holonomic base
     reaches every goal without a manoeuvre, and ``mobile-ibvs`` with the true depth succeeds from every start

@@ -101,7 +101,8 @@ class PhotometricServoEnv(VisualServoEnv):
     rotation up to 3 degrees; 60-80 % at 8 cm, 30-40 % at 6 degrees, 70 % at 5 cm with 3 degrees), where a
     learned policy can do better. ``reset(options=...)`` accepts
     ``"cMo"`` (initial pose of the target in the camera frame), ``"cdMo"`` (desired pose) and ``"illumination"``
-    (``(a, b)``: the episode's gain and offset instead of a draw).
+    (``(a, b)``: the episode's gain and offset instead of a draw). A pose that leaves a corner of the plane less
+    than 1 cm in front of the camera (the plane behind the camera, the camera in its plane) is refused.
 
     ## Episode end
 
@@ -206,17 +207,32 @@ class PhotometricServoEnv(VisualServoEnv):
             hit = (t > 0) & (np.abs(P[..., 0]) <= PLANE_SIZE[0] / 2) & (np.abs(P[..., 1]) <= PLANE_SIZE[1] / 2)
         return float(hit.mean())
 
+    def _check_plane_in_front(self, key: str, value: object) -> np.ndarray:
+        """The pose option ``key`` (a (4, 4) cMo), refused when a corner of the plane is not in front of the camera
+        (depth < ``min_option_depth``): the plane behind the camera, or the camera in (or behind) its plane."""
+        cMo = check_pose(f"options[{key!r}]", value)
+        w, h = PLANE_SIZE[0] / 2.0, PLANE_SIZE[1] / 2.0
+        corners = np.array([[-w, -h, 0.0], [w, -h, 0.0], [w, h, 0.0], [-w, h, 0.0]])
+        Z = corners @ cMo[2, :3] + cMo[2, 3]
+        if np.any(Z < self.min_option_depth):
+            raise ValueError(f"options[{key!r}] must put the whole plane in front of the camera (every corner at Z >= "
+                             f"{self.min_option_depth:g} m), got corner depths Z = {Z.tolist()} m")
+        return cMo
+
     def _spawn(self, options: dict[str, Any]) -> None:
-        self.cdMo = check_pose("options['cdMo']", options["cdMo"]) if "cdMo" in options else DEFAULT_CDMO.copy()
+        self.cdMo = self._check_plane_in_front("cdMo", options["cdMo"]) if "cdMo" in options else DEFAULT_CDMO.copy()
         wMc = self.robot.camera_pose()
         if "cMo" in options:
-            cMo = check_pose("options['cMo']", options["cMo"])
+            cMo = self._check_plane_in_front("cMo", options["cMo"])
         else:
             for _ in range(1000):
                 cMo = inverse(self._draw_displacement()) @ self.cdMo
                 if self._coverage(cMo) >= 0.95 and self.robot.can_reach(wMc @ cMo @ inverse(self.cdMo)):
                     break
             else:
+                if "cdMo" in options:
+                    raise ValueError("options['cdMo'] leaves no initial pose that sees the plane over 95 % of the "
+                                     "image (and, on the Panda, a reachable desired pose) in 1000 draws")
                 raise RuntimeError("could not draw an initial pose that sees the plane in 1000 tries")
         if "illumination" in options:
             ab = as_array("options['illumination']", options["illumination"], (2,))

@@ -161,7 +161,9 @@ class SphereRadiusEnv(RadiusEstimationEnv):
     R uniform in [0.03, 0.06] m; the centre at normalized image position (x, y) uniform in [-0.2, 0.2]^2 and depth
     Z uniform in [0.5, 1.0] m from the camera's starting pose. The initial estimate is chi-hat(0) = chi times a
     factor log-uniform in [1/2, 1/1.25] U [1.25, 2]. ``reset(options=...)`` accepts ``"center"`` ((3,) camera-frame
-    centre, m), ``"radius"`` (m) and ``"initial_estimate"`` (chi-hat(0) = 1/R-hat(0), 1/m).
+    centre, m), ``"radius"`` (m) and ``"initial_estimate"`` (chi-hat(0) = 1/R-hat(0), 1/m). A sphere not wholly in
+    front of the camera (centre depth <= radius: the camera inside it, or the sphere across or behind the camera)
+    is refused, a given radius around a drawn centre as well.
 
     ## Episode end
 
@@ -219,6 +221,10 @@ class SphereRadiusEnv(RadiusEstimationEnv):
             xy = self.np_random.uniform(-0.2, 0.2, size=2)
             Z = float(self.np_random.uniform(0.5, 1.0))
             c = np.array([xy[0] * Z, xy[1] * Z, Z])
+            if Z <= R:  # a given radius around a drawn centre: the camera inside the sphere, or the sphere across it
+                raise ValueError(f"options['radius'] = {R:g} m does not fit in front of the camera around the centre "
+                                 f"drawn at Z = {Z:.4g} m (centres are drawn at Z in [0.5, 1] m: a radius < 0.5 m "
+                                 "always fits; give options['center'] with Z > radius for a larger sphere)")
         wMc = self.robot.camera_pose()
         self._wC = wMc[:3, :3] @ c + wMc[:3, 3]
         self._radius = R
