@@ -29,7 +29,6 @@ from vsenvs.registry import env_spec
 from vsenvs.sim.diffdrive import CAMERA_FORWARD
 
 N = max(5, settings.default.max_examples // 3)
-MIN_DEPTH = 0.01  # VisualServoEnv.min_option_depth
 
 #: a landmark layout of ActiveSLAM-v0 clear of the start (0, 0) and of goals in [5, 7] x [-1, 1] (m).
 SLAM_LANDMARKS = np.array([[1.0, 0.0], [3.0, 2.0], [4.0, -2.0], [5.0, 2.0], [2.0, -2.0], [6.0, -2.5], [1.5, 2.5],
