@@ -48,6 +48,7 @@ import gymnasium as gym
 import numpy as np
 
 import vsenvs
+from vsenvs._checks import check_int
 from vsenvs.envs.base import OBS_MODES
 from vsenvs.registry import ALL_ROBOTS, env_spec, ids_of_version
 from vsenvs.sim import RENDERERS
@@ -246,14 +247,13 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
             if value not in known:
                 raise ValueError(f"{name} must be among {', '.join(known)}; got {value!r}")
     for name in ("steps", "repeats", "num_envs"):
-        if getattr(config, name) < 1:
-            raise ValueError(f"{name} must be a positive integer, got {getattr(config, name)!r}")
+        check_int(name, getattr(config, name), minimum=1)
     try:
         rgb_copies = [int(n) for n in config.rgb_num_envs]  # the command line gives strings
     except ValueError:
         rgb_copies = [0]
     if any(n < 1 for n in rgb_copies):
-        raise ValueError(f"rgb_num_envs must be positive integers, got {list(config.rgb_num_envs)}")
+        raise ValueError(f"rgb_num_envs must be integers >= 1, got {list(config.rgb_num_envs)}")
     photometric = "vsenvs/PhotometricServo-v0"
     sizes = [_photometric_size(t) for t in config.photometric_sizes] if photometric in config.env_ids else []
     runners: dict[str, Callable[[], dict[str, float]]] = {}

@@ -26,6 +26,7 @@ from agents.envs import env_slug
 from agents.residual import parse_algo_spec
 from agents.runlock import LOCK_FILE, check_unlocked
 from agents.train import TrainArgs, algo_slug, plan_run, resolve_config
+from vsenvs._checks import check_int
 from vsenvs.registry import ids_of_version
 
 __all__ = [
@@ -227,12 +228,6 @@ def _load_config(path: str) -> dict[str, Any]:
     return data
 
 
-def _positive(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
 def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> BenchmarkPlan:
     """Resolve and check the whole benchmark (module docstring); nothing is written and nothing trained.
 
@@ -248,23 +243,18 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
 
     if not args.out:
         raise ValueError("--out is required: the benchmark folder")
-    workers = _positive("--workers", args.workers)
+    workers = check_int("--workers", args.workers, minimum=1)
     seeds = parse_seeds(get("seeds", "0,1,2"))
-    episodes = _positive("--episodes", get("episodes", 20))
-    eval_seed = get("eval_seed", 1000)
-    if isinstance(eval_seed, bool) or not isinstance(eval_seed, int) or eval_seed < 0:
-        raise ValueError(f"--eval-seed must be a non-negative integer, got {eval_seed!r}")
+    episodes = check_int("--episodes", get("episodes", 20), minimum=1)
+    eval_seed = check_int("--eval-seed", get("eval_seed", 1000), minimum=0)
     timesteps = get("timesteps", None)
     if timesteps is not None:
-        _positive("--timesteps", timesteps)
-    curve_points = get("curve_points", 5)
-    if isinstance(curve_points, bool) or not isinstance(curve_points, int) or curve_points < 0:
-        raise ValueError(f"--curve-points must be a non-negative integer (0: no evaluation curve), got "
-                         f"{curve_points!r}")
+        check_int("--timesteps", timesteps, minimum=1)
+    curve_points = check_int("--curve-points", get("curve_points", 5), minimum=0)  # 0: no evaluation curve
     curve_episodes = get("curve_episodes", None)
     if curve_episodes is None:
         curve_episodes = min(5, episodes)
-    _positive("--curve-episodes", curve_episodes)
+    check_int("--curve-episodes", curve_episodes, minimum=1)
     if curve_episodes > episodes:
         raise ValueError(f"--curve-episodes must be at most --episodes ({episodes}): the curve's episodes are the "
                          f"first ones of the final evaluation's seeds, got {curve_episodes!r}")

@@ -86,11 +86,11 @@ def _closed_port() -> int:
     ({"hyperparams": {"n_stepz": 3}}, "no argument 'n_stepz'"),
     ({"address": f"127.0.0.1:{_closed_port()}"}, "no Ray cluster reachable"),
     ({"address": "nowhere"}, "--address must be host:port"),
-    ({"curve_points": -1}, "--curve-points must be a non-negative integer"),
-    ({"curve_points": 2.5}, "--curve-points must be a non-negative integer"),
-    ({"curve_points": "5"}, "--curve-points must be a non-negative integer"),
-    ({"curve_episodes": 0}, "--curve-episodes must be a positive integer"),
-    ({"curve_episodes": 1.5}, "--curve-episodes must be a positive integer"),
+    ({"curve_points": -1}, "--curve-points must be an integer >= 0"),
+    ({"curve_points": 2.5}, "--curve-points must be an integer >= 0"),
+    ({"curve_points": "5"}, "--curve-points must be an integer >= 0"),
+    ({"curve_episodes": 0}, "--curve-episodes must be an integer >= 1"),
+    ({"curve_episodes": 1.5}, "--curve-episodes must be an integer >= 1"),
     ({"curve_episodes": 3}, "--curve-episodes must be at most --episodes (2)"),
 ])
 def test_bad_input_fails_before_anything_is_written(tmp_path, change, needle):
@@ -128,7 +128,7 @@ def test_curve_options_from_the_command_line_and_the_config_file(tmp_path, capsy
     assert plan.settings["curve_points"] == 3 and plan.settings["curve_episodes"] == 2
     assert plan_benchmark(BenchmarkArgs(out=str(out), config=str(cfg), curve_points=0)).curve_points == 0
     cfg.write_text("envs: [vsenvs/PointDepth-v0]\ncurve_points: two\n")
-    with pytest.raises(ValueError, match="--curve-points must be a non-negative integer"):
+    with pytest.raises(ValueError, match="--curve-points must be an integer >= 0"):
         plan_benchmark(BenchmarkArgs(out=str(out), config=str(cfg)))
     assert not out.exists()
 

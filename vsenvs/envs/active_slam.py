@@ -25,6 +25,7 @@ from vsenvs._checks import (
     as_array,
     check_action,
     check_choice,
+    check_int,
     check_nonnegative,
     check_option_keys,
     check_positive,
@@ -36,6 +37,8 @@ from vsenvs.envs.base import (
     OBS_MODES,
     SimulationLifecycle,
     as_camera,
+    check_dt,
+    check_reward_weights,
     check_version,
     failure_charge,
     steps_left,
@@ -225,7 +228,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     corridor: driving straight to the goal does not hit a post, turning away from it may). The EKF starts at the
     true start pose (the map frame is the world frame) with covariance ``1e-6 I`` and an empty map; the landmarks
     in view are initialised at the reset. Options: ``landmarks`` ((N, 2) post positions, m), ``goal`` ((2,), m),
-    ``pose`` ((3,) start pose).
+    ``pose`` ((3,) start pose). Given landmarks are refused (``ValueError`` naming the options) when two posts are
+    inside each other, a post stands where the robot starts (closer than ``robot_radius`` + the post's radius), or
+    the goal is inside a post or so close to one that no point within ``goal_tolerance`` of it is clear.
 
     ## Episode end
 
@@ -244,7 +249,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     docs/maths.md#ekf-slam-consistency for what each achieves), ``run_to_time_limit=False`` (True: neither success
     nor a collision ends the episode, ``info["is_success"]``, ``info["collision"]`` and the collision term are still
     reported each step; for studies of the estimator over the whole time limit, ``tools/slam_nees.py``, not for
-    training), and the common ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``,
+    training), ``version=0`` (1: the success-aligned rewards, as ``ActiveSLAM-v1`` registers it; see the version
+    history), and the common ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``,
     ``renderer``.
 
     ``info`` holds, besides the common keys, ``estimate`` and ``true_value`` (3 + 2N,) in the state order
@@ -308,27 +314,21 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             raise ValueError("measurement='image' is not implemented for ActiveSLAM-v0 (marker detection in the "
                              "rendered image); use measurement='projection'")
         self.render_mode = check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
-        if isinstance(n_landmarks, bool) or not isinstance(n_landmarks, (int, np.integer)) or not (
-                1 <= n_landmarks <= 16):
-            raise ValueError(f"n_landmarks must be an integer in 1..16, got {n_landmarks!r}")
-        self.n_landmarks = int(n_landmarks)
+        self.n_landmarks = check_int("n_landmarks", n_landmarks, minimum=1, maximum=16)
         self.goal_distance = check_positive("goal_distance", goal_distance)
         self.odometry_noise = check_nonnegative("odometry_noise", odometry_noise)
         self.pixel_noise = check_nonnegative("pixel_noise", pixel_noise)
         self.max_range = check_positive("max_range", max_range)
         self.robot_radius = check_positive("robot_radius", robot_radius)
         self.goal_tolerance = check_positive("goal_tolerance", goal_tolerance)
-        self.dt = check_positive("dt", dt)
+        self.dt = check_dt(dt)
         self.max_linear_velocity = check_positive("max_linear_velocity", max_linear_velocity)
         self.max_angular_velocity = check_positive("max_angular_velocity", max_angular_velocity)
         self.camera = as_camera(camera)
         self.image_size = check_size("image_size (height, width)", image_size, 2, minimum=36)
         self.obs_camera = self.camera.scaled(width=self.image_size[1], height=self.image_size[0])
-        weights = dict(self.default_reward_weights)
-        for key, value in (reward_weights or {}).items():
-            check_choice("reward_weights key", key, self.reward_term_names)
-            weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
-        self.reward_weights = weights
+        self.reward_weights = check_reward_weights(reward_weights, self.default_reward_weights,
+                                                   self.reward_term_names)
         if self.version >= 1:
             self.reward_term_names = (*type(self).reward_term_names, "success")
             self._time_limit = time_limit(self)
@@ -416,6 +416,36 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             pts.append(np.array([rng.uniform(0.8, self.goal_distance + 0.5), rng.uniform(-2.5, 2.5)]))
         self._landmarks = np.array(pts)
 
+    def _check_landmarks(self, options: dict[str, Any]) -> None:
+        """Refuse given posts that are physically impossible: two posts inside each other, a post where the robot
+        stands at the start (an immediate collision), or a goal the robot cannot reach without touching a post
+        (every point within ``goal_tolerance`` of the goal within ``clearance_radius`` of it: a goal inside a post
+        among them)."""
+        posts = self._landmarks
+        for i in range(len(posts)):
+            for j in range(i):
+                d = float(np.linalg.norm(posts[i] - posts[j]))
+                if d < 2.0 * self.post_radius:
+                    raise ValueError(f"options['landmarks'] puts the posts of landmarks {j} and {i} inside each other "
+                                     f"(centres {d:.4g} m apart < 2 post radii = {2.0 * self.post_radius:g} m)")
+        start, goal = self._start[:2], self._goal
+        where = " and ".join(f"options[{k!r}]" for k in ("landmarks", "pose") if k in options)
+        verb = "put" if " and " in where else "puts"
+        gap = np.linalg.norm(posts - start, axis=1)
+        i = int(np.argmin(gap))
+        if gap[i] < self.clearance_radius:
+            raise ValueError(f"{where} {verb} the post of landmark {i} where the robot stands: {gap[i]:.4g} m from the "
+                             f"start {start.tolist()} < robot_radius + post radius = {self.clearance_radius:g} m")
+        where = " and ".join(f"options[{k!r}]" for k in ("landmarks", "goal") if k in options)
+        verb = "put" if " and " in where else "puts"
+        gap = np.linalg.norm(posts - goal, axis=1)
+        i = int(np.argmin(gap))
+        if gap[i] < self.post_radius or gap[i] + self.goal_tolerance <= self.clearance_radius:
+            raise ValueError(f"{where} {verb} the goal {goal.tolist()} {gap[i]:.4g} m from the post of landmark {i}: "
+                             f"{'inside the post' if gap[i] < self.post_radius else 'unreachable'} (the robot "
+                             f"touches a post closer than {self.clearance_radius:g} m and succeeds within "
+                             f"goal_tolerance = {self.goal_tolerance:g} m of the goal)")
+
     def _build_scene(self) -> None:
         self.sim.clear_targets()
         h = self.marker_height
@@ -441,6 +471,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             goal = as_array("options['goal']", options["goal"], (2,)).copy()
         self._start, self._goal = start, goal
         self._draw_landmarks(options)
+        if "landmarks" in options:  # drawn posts keep 1 m from the start and the goal by construction
+            self._check_landmarks(options)
         self._build_scene()
         self.robot.reset(start, rng=rng)
         self.ekf.reset(start, 1e-6 * np.eye(3))

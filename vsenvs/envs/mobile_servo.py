@@ -11,7 +11,6 @@ from vsenvs._checks import as_array, check_action, check_positive
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import detect_markers, measure_world_points
-from vsenvs.envs.point_depth import draw_initial_factor
 from vsenvs.estimators.point_kernels import points_sigma_min
 from vsenvs.registry import MOBILE_ROBOTS
 from vsenvs.sim import look_at
@@ -101,7 +100,8 @@ class MobileServoEnv(VisualServoEnv):
     uniform. The initial depth estimate is the true depth times a factor
     log-uniform in [1/2, 1/1.25] U [1.25, 2]. ``reset(options=...)`` accepts ``"base_pose"`` ((3,) x, y, theta
     in the world, m and rad), ``"target"`` ((2,) the post's position on the floor, m) and ``"initial_depth"``
-    (Z-hat(0), m).
+    (Z-hat(0), m). A start from which the marker is not measured in the image is refused: with the default camera,
+    a post behind the camera or inside the base's bumper among them.
 
     With the point features, ``L_s cVe eJe`` is invertible over this whole distribution: the non-holonomic base
     reaches every goal without a manoeuvre, and ``mobile-ibvs`` with the true depth succeeds from every start
@@ -166,7 +166,7 @@ class MobileServoEnv(VisualServoEnv):
             raise ValueError("control_mode must be 'kinematic' for robot='diffdrive' (the base is integrated "
                              "exactly), got 'dynamic'")
         self.desired_depth = check_positive("desired_depth", desired_depth)
-        self.observer_gain = observer_gain
+        self.observer_gain = None if observer_gain is None else check_positive("observer_gain", observer_gain)
         self._odometry_noise = odometry_noise
         super().__init__(robot=robot, control_mode=control_mode, **kwargs)
         self._J = self.robot.camera_jacobian()
@@ -314,7 +314,7 @@ class MobileServoEnv(VisualServoEnv):
                 raise ValueError(f"options['initial_depth'] must be > 0 (m), got {Z0}")
             chi0 = np.array([1.0 / Z0])
         else:
-            chi0 = (1.0 / Z) * draw_initial_factor(self.np_random, 1)
+            chi0 = (1.0 / Z) * observers.draw_initial_factor(self.np_random, 1)
         gain = DEFAULT_MOBILE_ALPHA if self.observer_gain is None else self.observer_gain
         self.observer = observers.make_point_observer("active-sfm", 1, self._meas.s, chi0, gain=gain,
                                                       pixel_noise=self.pixel_noise, camera=self.camera)

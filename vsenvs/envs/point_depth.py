@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from vsenvs._checks import as_array, check_choice
+from vsenvs._checks import as_array, check_choice, check_int, check_positive
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import measure_markers
@@ -18,14 +18,8 @@ __all__ = ["PointDepthEnv", "draw_initial_factor"]
 MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)
 
 
-def draw_initial_factor(rng: np.random.Generator, size: int) -> np.ndarray:
-    """Multiplicative error of the initial estimate: log-uniform in [1/2, 1/1.25] U [1.25, 2], independently."""
-    mag = np.exp(rng.uniform(np.log(1.25), np.log(2.0), size=size))
-    sign = _SIGNS[rng.integers(0, 2, size=size)]  # the draws of rng.choice(_SIGNS, size), at half its cost
-    return mag**sign
-
-
-_SIGNS = np.array([-1.0, 1.0])
+#: re-exported (public since v0): the draw lives with the observers, whose initial estimate it sets.
+draw_initial_factor = observers.draw_initial_factor
 
 
 @njit(cache=True)
@@ -118,11 +112,9 @@ class PointDepthEnv(VisualServoEnv):
 
     def __init__(self, n_points: int = 1, observer: str = "active-sfm", observer_gain: float | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 1:
-            raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
-        self.n_points = int(n_points)
+        self.n_points = check_int("n_points", n_points, minimum=1)
         self.observer_kind = check_choice("observer", observer, observers.POINT_OBSERVERS)
-        self.observer_gain = observer_gain
+        self.observer_gain = None if observer_gain is None else check_positive("observer_gain", observer_gain)
         super().__init__(**kwargs)
         self.structure_model = observers.point_model(self.n_points)
         self._cP0 = np.zeros((self.n_points, 3))
