@@ -16,6 +16,9 @@ Baselines (name: law; environments; when it is an oracle):
   IBVSReach, ActiveIBVS; oracle with ``depth="true"``.
 * ``pbvs``: theta-u + translation from the true pose or ``cv2.solvePnP``; IBVSReach, ActiveIBVS (and
   PhotometricServo, true pose only); oracle with ``pose="true"`` (the default).
+* ``hybrid-vs``: 2 1/2 D visual servoing, ``u = -lambda L^-1 e`` on s = (x, y, log Z, theta u) of the target's
+  centroid (``scheme="2.5d"``) or s = (c*tc, x, y, theta u_z) (``scheme="ctc"``), pose from ``cv2.solvePnP`` and
+  depth from the observer, or the true pose; IBVSReach, ActiveIBVS; oracle with ``pose="true"``.
 * ``ibvs-active``: second-order law on ``||e||`` with the observability as secondary task through the large
   projection operator; IBVSReach, ActiveIBVS; oracle with ``depth="true"``.
 * ``active-sfm``: the active structure-from-motion law with a centring rotation; PointDepth, SphereRadius,
@@ -47,7 +50,7 @@ from baselines.active import ActiveSfMPolicy, ConstantVelocityPolicy, RandomPoli
 from baselines.dense import ActiveDensePolicy
 from baselines.mobile import MobileIBVSPolicy
 from baselines.photometric import PhotometricVSPolicy
-from baselines.servo import IBVSActivePolicy, IBVSPolicy, PBVSPolicy
+from baselines.servo import HybridVSPolicy, IBVSActivePolicy, IBVSPolicy, PBVSPolicy
 from baselines.slam import ActiveSLAMPolicy, DWAPolicy, GoToGoalPolicy
 from baselines.spec import format_spec, parse_spec
 from vsenvs.registry import ENVS
@@ -67,7 +70,7 @@ __all__ = [
 
 _CLASSES: dict[str, type[BaselinePolicy]] = {
     cls.name: cls
-    for cls in (IBVSPolicy, PBVSPolicy, IBVSActivePolicy, ActiveSfMPolicy, ConstantVelocityPolicy,
+    for cls in (IBVSPolicy, PBVSPolicy, HybridVSPolicy, IBVSActivePolicy, ActiveSfMPolicy, ConstantVelocityPolicy,
                 VIExcitationPolicy, MobileIBVSPolicy, ActiveDensePolicy, GoToGoalPolicy, DWAPolicy, ActiveSLAMPolicy,
                 PhotometricVSPolicy, RandomPolicy)
 }

@@ -7,6 +7,7 @@ of docs/maths.md:
 * docs/maths.md#control-laws: IBVS ``u = -lambda L^+ e`` (:func:`ibvs_velocity`, :func:`select_interaction`), ViSP's
   adaptive gain (:class:`AdaptiveGain`), PBVS in its two forms (:func:`pbvs_velocity`), and the uniform velocity
   saturation (:func:`saturate_twist`);
+* docs/maths.md#hybrid-vs: 2 1/2 D visual servoing and the (c*tc, x, theta u_z) scheme (:func:`hybrid_velocity`);
 * docs/maths.md#active-law: the active structure-from-motion law (:func:`active_sfm_acceleration`) and the rotation that
   keeps a point in view whatever the translation (:func:`centring_rotation`);
 * docs/maths.md#coupling: the large projection operator on the task norm and ViSP's blend with the classical projector
@@ -27,13 +28,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsenvs._checks import as_array, check_choice, check_nonnegative, check_positive
-from vsenvs.features import point_interaction
+from vsenvs.features import (
+    HYBRID_SCHEMES,
+    ctc_features,
+    ctc_interaction,
+    hybrid_features,
+    hybrid_interaction,
+    point_interaction,
+)
 from vsenvs.geometry import check_pose, inverse, skew, theta_u
 
 __all__ = [
     "PINV_THRESHOLD",
     "INTERACTION_CHOICES",
     "PBVS_FORMS",
+    "HYBRID_SCHEMES",
     "VISP_BLEND_E0",
     "VISP_BLEND_E1",
     "pinv",
@@ -44,6 +53,7 @@ __all__ = [
     "saturation_scale",
     "saturate_twist",
     "pbvs_velocity",
+    "hybrid_velocity",
     "active_sfm_acceleration",
     "centring_rotation",
     "norm_jacobian",
@@ -286,6 +296,59 @@ def pbvs_velocity(cMo: np.ndarray, cdMo: np.ndarray, gain: float | Sequence[floa
         v1 = (cdto - cto) + skew(cto) @ tu
     e1 = np.concatenate([v1, tu])
     return -lam(float(np.max(np.abs(e1)))) * e1
+
+
+# ---------------------------------------------------------------------------------------------------- hybrid
+def hybrid_velocity(cMo: np.ndarray, cdMo: np.ndarray, oP: np.ndarray,
+                    gain: float | Sequence[float] | AdaptiveGain, scheme: str = "2.5d",
+                    depth: float | None = None) -> np.ndarray:
+    """Hybrid visual-servoing twist ``u = -lambda L^-1 (s - s*)`` (docs/maths.md#hybrid-vs).
+
+    With ``c*Mc = cdMo cMo^-1``, theta u of ``c*Rc``, ``cP`` and ``c*P`` the reference point ``oP`` in the current
+    and desired camera frames (x, y its normalized image):
+
+    * ``scheme="2.5d"`` (Malis, Chaumette & Boudet 1999): ``e = (x - x*, y - y*, log(Z/Z*), theta u)``, ``L`` of
+      :func:`vsenvs.features.hybrid_interaction`. ``w = -lambda theta u``, and with the true depth the image of the
+      reference point moves on a straight line to ``(x*, y*)`` while ``log(Z/Z*)`` and theta u decay as
+      ``exp(-lambda t)``.
+    * ``scheme="ctc"`` (Chaumette & Hutchinson 2007): ``e = (c*tc, x - x*, y - y*, theta u_z)``, ``L`` of
+      :func:`vsenvs.features.ctc_interaction`. ``v = -lambda c*Rc^T c*tc`` (the camera centre moves on a straight
+      line, as in PBVS) and w keeps the reference point on a straight image line.
+
+    ``L`` is inverted by :func:`pinv` (the exact inverse where L is invertible: always for ``"2.5d"`` with Z > 0).
+    An adaptive gain is evaluated at ``||L^-1 e||_inf`` (as for IBVS).
+
+    Args:
+        cMo: (4, 4) current pose of the target frame o in the camera frame.
+        cdMo: (4, 4) desired pose of o in the camera frame.
+        oP: (3,) reference point in the target frame (m).
+        gain: constant gain (1/s), ``(l0, linf, slope0)`` or an :class:`AdaptiveGain`.
+        scheme: ``"2.5d"`` or ``"ctc"``.
+        depth: the depth Z (m, > 0) of the reference point used in L; default its depth in ``cMo``.
+
+    Returns:
+        (6,) camera twist ``(v, w)``.
+    """
+    cMo = check_pose("cMo", cMo)
+    cdMo = check_pose("cdMo", cdMo)
+    oP = as_array("oP", oP, (3,))
+    check_choice("scheme", scheme, HYBRID_SCHEMES)
+    cdMc = cdMo @ inverse(cMo)
+    cP = cMo[:3, :3] @ oP + cMo[:3, 3]
+    cdP = cdMo[:3, :3] @ oP + cdMo[:3, 3]
+    for name, P in (("cMo", cP), ("cdMo", cdP)):
+        if not P[2] > 0.0:
+            raise ValueError(f"the reference point must be in front of the camera at {name} (Z > 0), got Z = {P[2]}")
+    Z = float(cP[2]) if depth is None else check_positive("depth", depth)
+    x, y = float(cP[0] / cP[2]), float(cP[1] / cP[2])
+    cdRc = cdMc[:3, :3]
+    if scheme == "2.5d":
+        e = hybrid_features(cP, cdRc) - hybrid_features(cdP, np.eye(3))
+        L = hybrid_interaction(x, y, Z, cdRc)
+    else:
+        e = ctc_features(cP, cdMc) - ctc_features(cdP, np.eye(4))
+        L = ctc_interaction(x, y, Z, cdRc)
+    return ibvs_velocity(L, e, gain)
 
 
 # ---------------------------------------------------------------------------------------------------- active SfM

@@ -1,6 +1,6 @@
-"""Visual-servoing baselines for the reach environments: ``ibvs``, ``pbvs`` and ``ibvs-active``.
+"""Visual-servoing baselines for the reach environments: ``ibvs``, ``pbvs``, ``hybrid-vs`` and ``ibvs-active``.
 
-All three read the stacked normalized image points ``s = (x1, y1, ..., xN, yN)`` and their desired values ``s*``
+All four read the stacked normalized image points ``s = (x1, y1, ..., xN, yN)`` and their desired values ``s*``
 from ``info["features"]`` and ``info["desired_features"]`` and command a camera twist (camera frame, linear first).
 """
 
@@ -19,7 +19,8 @@ from vsenvs._checks import as_array, check_choice, check_nonnegative, check_posi
 from vsenvs.features import point_interaction
 from vsenvs.geometry import check_pose, exp_so3, homogeneous, log_so3
 
-__all__ = ["IBVSPolicy", "PBVSPolicy", "IBVSActivePolicy", "DEPTH_SOURCES", "POSE_SOURCES", "PointTask"]
+__all__ = ["IBVSPolicy", "PBVSPolicy", "HybridVSPolicy", "IBVSActivePolicy", "PnPPose", "DEPTH_SOURCES", "POSE_SOURCES",
+           "PointTask"]
 
 DEPTH_SOURCES: tuple[str, ...] = ("estimated", "true", "desired", "constant")
 """Where IBVS takes the depths of L(s, Z): the observer (``info["depth_estimates"]``), ground truth
@@ -129,13 +130,82 @@ class IBVSPolicy(BaselinePolicy):
         return laws.ibvs_velocity(L, e, self.gain)
 
 
+class PnPPose:
+    """The target's pose from the image: ``cv2.solvePnP`` on the measured normalized points (identity intrinsics) and
+    the target model ``base.model_points`` (read at each call: a reset may change it).
+
+    IPPE for the first frame of an episode (the solution with the smaller reprojection error; SQPnP for a model that
+    is not planar), then Levenberg-Marquardt from the previous pose; cdMo is the same estimate on the desired points
+    s* (recomputed only when s* changes). Nothing is read from the ground truth.
+    """
+
+    def __init__(self, base: Any) -> None:
+        self.base = base
+        self.reset()
+
+    @staticmethod
+    def require_model(base: Any) -> None:
+        """ValueError unless ``base`` has the ``model_points`` an estimate needs."""
+        if getattr(base, "model_points", None) is None:
+            raise ValueError("pose='estimated' needs env.unwrapped.model_points (the (N, 3) target model)")
+
+    def reset(self) -> None:
+        """Forget the previous pose and the cached desired pose (start of an episode)."""
+        self._cMo_prev: np.ndarray | None = None
+        self._cdMo: np.ndarray | None = None
+        self._s_star: np.ndarray | None = None
+
+    def model(self) -> np.ndarray:
+        """(N, 3) target model, N >= 4 (m, target frame)."""
+        pts = as_array("env.unwrapped.model_points", self.base.model_points, (None, 3))
+        if pts.shape[0] < 4:
+            raise ValueError(f"env.unwrapped.model_points must hold at least 4 points, got {pts.shape[0]}")
+        return pts
+
+    def estimate(self, s: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
+        """cMo (4, 4) from stacked normalized points ``s`` (2N,) of the model points, by ``cv2.solvePnP``."""
+        obj = self.model()
+        img = np.asarray(s, dtype=np.float64).reshape(-1, 2)
+        if img.shape[0] != obj.shape[0]:
+            raise ValueError(f"s must hold {obj.shape[0]} points (2N = {2 * obj.shape[0]}), got {img.shape[0]}")
+        K = np.eye(3)
+        if guess is not None:
+            guess = check_pose("guess", guess)
+            rvec = log_so3(guess[:3, :3]).reshape(3, 1)
+            tvec = guess[:3, 3].reshape(3, 1).copy()
+            ok, rvec, tvec = cv2.solvePnP(obj, img, K, None, rvec, tvec, useExtrinsicGuess=True,
+                                          flags=cv2.SOLVEPNP_ITERATIVE)
+            if not ok:
+                return self.estimate(s)
+        else:
+            planar = np.linalg.svd(obj - obj.mean(axis=0), compute_uv=False)[-1] < 1e-9
+            flags = cv2.SOLVEPNP_IPPE if planar else cv2.SOLVEPNP_SQPNP
+            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, K, None, flags=flags)
+            if n == 0:
+                raise ValueError("cv2.solvePnP found no pose for the measured points")
+            best = int(np.argmin(np.asarray(errs).reshape(-1))) if errs is not None and len(errs) else 0
+            rvec, tvec = rvecs[best], tvecs[best]
+        return homogeneous(exp_so3(np.asarray(rvec, dtype=np.float64).reshape(3)),
+                           np.asarray(tvec, dtype=np.float64).reshape(3))
+
+    def poses(self, info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """``(cMo, cdMo)`` estimated from ``info["features"]`` and ``info["desired_features"]``."""
+        s, s_star = PointTask.read_features(info)
+        if self._cdMo is None or self._s_star is None or not np.array_equal(s_star, self._s_star):
+            self._cdMo = self.estimate(s_star)
+            self._s_star = s_star.copy()
+        cMo = self.estimate(s, self._cMo_prev)
+        self._cMo_prev = cMo
+        return cMo, self._cdMo
+
+
 class PBVSPolicy(BaselinePolicy):
     """``pbvs``: theta-u + translation PBVS (docs/maths.md#pbvs) from the true or a PnP-estimated pose.
 
-    With ``pose="estimated"``, cMo is ``cv2.solvePnP`` on the measured normalized points (identity intrinsics) and
-    the target model ``env.unwrapped.model_points``: IPPE for the first frame of an episode (the solution with the
-    smaller reprojection error), then Levenberg-Marquardt from the previous pose; cdMo is the same estimate on the
-    desired points s* (computed once per episode). Nothing is read from the ground truth then.
+    With ``pose="estimated"``, cMo and cdMo are :class:`PnPPose`'s ``cv2.solvePnP`` estimates on the measured and the
+    desired points with the target model ``env.unwrapped.model_points``: IPPE for the first frame of an episode (the
+    solution with the smaller reprojection error), then Levenberg-Marquardt from the previous pose; cdMo computed
+    once per episode. Nothing is read from the ground truth then.
 
     Args:
         pose: ``"true"`` (oracle; info["cMo"], info["cdMo"]) or ``"estimated"``.
@@ -154,59 +224,21 @@ class PBVSPolicy(BaselinePolicy):
         self.gain = laws.make_gain(gain)
         self.oracle = self.pose == "true"
         if self.pose == "estimated":
-            pts = getattr(self.base, "model_points", None)
-            if pts is None:
-                raise ValueError("pose='estimated' needs env.unwrapped.model_points (the (N, 3) target model)")
-        self._reset_state()
+            PnPPose.require_model(self.base)
+        self._pnp = PnPPose(self.base)
 
     def _reset_state(self) -> None:
-        self._cMo_prev: np.ndarray | None = None
-        self._cdMo: np.ndarray | None = None
-        self._s_star: np.ndarray | None = None
-
-    def _model(self) -> np.ndarray:
-        pts = as_array("env.unwrapped.model_points", self.base.model_points, (None, 3))
-        if pts.shape[0] < 4:
-            raise ValueError(f"env.unwrapped.model_points must hold at least 4 points, got {pts.shape[0]}")
-        return pts
+        self._pnp.reset()
 
     def estimate_pose(self, s: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
-        """cMo (4, 4) from stacked normalized points ``s`` (2N,) of the model points, by ``cv2.solvePnP``."""
-        obj = self._model()
-        img = np.asarray(s, dtype=np.float64).reshape(-1, 2)
-        if img.shape[0] != obj.shape[0]:
-            raise ValueError(f"s must hold {obj.shape[0]} points (2N = {2 * obj.shape[0]}), got {img.shape[0]}")
-        K = np.eye(3)
-        if guess is not None:
-            guess = check_pose("guess", guess)
-            rvec = log_so3(guess[:3, :3]).reshape(3, 1)
-            tvec = guess[:3, 3].reshape(3, 1).copy()
-            ok, rvec, tvec = cv2.solvePnP(obj, img, K, None, rvec, tvec, useExtrinsicGuess=True,
-                                          flags=cv2.SOLVEPNP_ITERATIVE)
-            if not ok:
-                return self.estimate_pose(s)
-        else:
-            planar = np.linalg.svd(obj - obj.mean(axis=0), compute_uv=False)[-1] < 1e-9
-            flags = cv2.SOLVEPNP_IPPE if planar else cv2.SOLVEPNP_SQPNP
-            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, K, None, flags=flags)
-            if n == 0:
-                raise ValueError("cv2.solvePnP found no pose for the measured points")
-            best = int(np.argmin(np.asarray(errs).reshape(-1))) if errs is not None and len(errs) else 0
-            rvec, tvec = rvecs[best], tvecs[best]
-        return homogeneous(exp_so3(np.asarray(rvec, dtype=np.float64).reshape(3)),
-                           np.asarray(tvec, dtype=np.float64).reshape(3))
+        """cMo (4, 4) from stacked normalized points ``s`` (2N,) of the model points (:meth:`PnPPose.estimate`)."""
+        return self._pnp.estimate(s, guess)
 
     def poses(self, info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         """``(cMo, cdMo)`` used by the law at this step."""
         if self.pose == "true":
             return self._read(info, "cMo", (4, 4)), self._read(info, "cdMo", (4, 4))
-        s, s_star = PointTask.read_features(info)
-        if self._cdMo is None or self._s_star is None or not np.array_equal(s_star, self._s_star):
-            self._cdMo = self.estimate_pose(s_star)
-            self._s_star = s_star.copy()
-        cMo = self.estimate_pose(s, self._cMo_prev)
-        self._cMo_prev = cMo
-        return cMo, self._cdMo
+        return self._pnp.poses(info)
 
     def twist(self, info: Mapping[str, Any]) -> np.ndarray:
         if self.pose == "estimated":
@@ -215,6 +247,76 @@ class PBVSPolicy(BaselinePolicy):
                 return np.zeros(6)
         cMo, cdMo = self.poses(info)
         return laws.pbvs_velocity(cMo, cdMo, self.gain, self.form)
+
+
+class HybridVSPolicy(BaselinePolicy):
+    """``hybrid-vs``: 2 1/2 D visual servoing ``u = -lambda L^-1 (s - s*)`` (Malis, Chaumette & Boudet 1999;
+    docs/maths.md#hybrid-vs) on one image point, its log-depth and theta-u, or the ``(c*tc, x, theta u_z)`` scheme.
+
+    The reference point is the centroid of the target model (``env.unwrapped.model_points``; the centre of the
+    square): its depth is exactly the mean of the points' depths (depth is affine in the point), so the observer's
+    four estimates give it. The rotation ``c*Rc``, the image ``(x, y)`` and ``(x*, y*)`` of the reference point and
+    ``Z/Z*`` come from ``cMo`` and ``cdMo``:
+
+    * ``pose="estimated"`` (default): :class:`PnPPose` (``cv2.solvePnP`` on the measured and desired points with the
+      known target model, as ``pbvs:pose=estimated``), and the Z in L is the mean of the observer's depth estimates
+      ``info["depth_estimates"]`` (a non-finite or non-positive estimate is replaced by its desired depth). Nothing
+      is read from the ground truth.
+    * ``pose="true"``: the true ``info["cMo"]``, ``info["cdMo"]`` and the true depth (an oracle).
+
+    With the true depth the reference point's image moves on a straight line and theta u decays as
+    ``exp(-lambda t)``; the 180-degree rotation about the optical axis, where IBVS with L(s) retreats, is a pure
+    rotation.
+
+    Args:
+        scheme: ``"2.5d"`` (s = (x, y, log Z, theta u)) or ``"ctc"`` (s = (c*tc, x, y, theta u_z)).
+        pose: ``"estimated"`` or ``"true"`` (oracle).
+        gain: constant gain lambda (1/s; default 1.0) or ``(l0, linf, slope0)``, evaluated at ``||L^-1 e||_inf``.
+    """
+
+    name = "hybrid-vs"
+    kinds = ("reach",)
+
+    def __init__(self, env: Any, scheme: str = "2.5d", pose: str = "estimated",
+                 gain: float | Sequence[float] = 1.0) -> None:
+        super().__init__(env, **self.non_default(locals()))
+        self.scheme = str(check_choice("scheme", scheme, laws.HYBRID_SCHEMES))
+        self.pose = choice("pose", pose, POSE_SOURCES)
+        self.gain = laws.make_gain(gain)
+        self.oracle = self.pose == "true"
+        PnPPose.require_model(self.base)
+        self._pnp = PnPPose(self.base)
+
+    def _reset_state(self) -> None:
+        self._pnp.reset()
+
+    def reference_point(self) -> np.ndarray:
+        """(3,) the reference point in the target frame: the centroid of ``env.unwrapped.model_points`` (m)."""
+        return self._pnp.model().mean(axis=0)
+
+    def poses(self, info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """``(cMo, cdMo)`` used by the law at this step."""
+        if self.pose == "true":
+            return self._read(info, "cMo", (4, 4)), self._read(info, "cdMo", (4, 4))
+        return self._pnp.poses(info)
+
+    def depth(self, info: Mapping[str, Any], cMo: np.ndarray) -> float:
+        """The depth (m) of the reference point used in L: true (from ``cMo``) or the observer's mean estimate."""
+        if self.pose == "true":
+            oP = self.reference_point()
+            return float(cMo[2, :3] @ oP + cMo[2, 3])
+        Z = self._read(info, "depth_estimates").reshape(-1)
+        Z_star = self._read(info, "desired_depths", Z.shape).reshape(-1)
+        return float(np.mean(np.where(np.isfinite(Z) & (Z > 0.0), Z, Z_star)))
+
+    def twist(self, info: Mapping[str, Any]) -> np.ndarray:
+        if self.pose == "estimated":
+            s, _ = PointTask.read_features(info)
+            if not np.all(np.isfinite(s)):
+                return np.zeros(6)
+        cMo, cdMo = self.poses(info)
+        return laws.hybrid_velocity(cMo, cdMo, self.reference_point(), self.gain, self.scheme,
+                                    depth=self.depth(info, cMo))
 
 
 class IBVSActivePolicy(BaselinePolicy):

@@ -6,7 +6,8 @@ Every interaction matrix ``L`` gives the feature velocity ``ds/dt = L u`` under 
 Modules: :mod:`~vsenvs.features.point` (image points, polar points), :mod:`~vsenvs.features.line` (straight
 lines), :mod:`~vsenvs.features.segment`, :mod:`~vsenvs.features.moments` (dense and discrete image moments),
 :mod:`~vsenvs.features.ellipse`, :mod:`~vsenvs.features.sphere`, :mod:`~vsenvs.features.cylinder`,
-:mod:`~vsenvs.features.pose` (theta-u and translations), :mod:`~vsenvs.features.luminance` (the grey level of every
+:mod:`~vsenvs.features.pose` (theta-u and translations), :mod:`~vsenvs.features.hybrid` (the 2 1/2 D features:
+an image point, its log-depth and theta-u), :mod:`~vsenvs.features.luminance` (the grey level of every
 pixel, photometric visual servoing) and :mod:`~vsenvs.features.jacobian`.
 """
 
@@ -24,6 +25,14 @@ from vsenvs.features.ellipse import (
     ellipse_from_conic,
     ellipse_interaction,
     project_circle,
+)
+from vsenvs.features.hybrid import (
+    HYBRID_SCHEMES,
+    ctc_features,
+    ctc_interaction,
+    hybrid_features,
+    hybrid_interaction,
+    log_depth_interaction,
 )
 from vsenvs.features.jacobian import feature_jacobian
 from vsenvs.features.line import (
@@ -74,6 +83,7 @@ from vsenvs.features.sphere import (
 )
 
 __all__ = [
+    "HYBRID_SCHEMES",
     "FeatureLines",
     "FeaturePoints",
     "ImageLine",
@@ -87,6 +97,8 @@ __all__ = [
     "centroid",
     "centroid_interaction",
     "cto_interaction",
+    "ctc_features",
+    "ctc_interaction",
     "cylinder_feature",
     "cylinder_interaction",
     "cylinder_limb_lines",
@@ -98,9 +110,12 @@ __all__ = [
     "ellipse_from_conic",
     "ellipse_interaction",
     "feature_jacobian",
+    "hybrid_features",
+    "hybrid_interaction",
     "image_gradient",
     "inverse_depth_plane",
     "line_interaction",
+    "log_depth_interaction",
     "luminance_interaction",
     "moment_interaction",
     "moments_order",
