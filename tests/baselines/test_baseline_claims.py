@@ -34,6 +34,8 @@ PAGE = Path(__file__).resolve().parents[2] / "docs" / "baselines.md"
 CLAIMS = {
     "ibvs": "| `IBVSReach-v0`, 100 seeds | `ibvs:interaction=current,depth=estimated` | success 99 %, median time "
             "4.28 s |",
+    "hybrid": "| `IBVSReach-v0`, 100 seeds | `hybrid-vs` (2 1/2 D, PnP pose, observer depth) | success 100 %, median "
+              "time 4.32 s |",
     "sfm": "| `PointDepth-v0`, 50 seeds | `active-sfm` vs `constant-velocity` | median time to success 1.28 s vs "
            "3.72 s (both 100 %) |",
     "active": "| `ActiveIBVS-v0`, 50 seeds | `ibvs-active` vs `ibvs` (estimated depth) | median final estimation "
@@ -94,6 +96,21 @@ def test_ibvs_with_estimated_depth_succeeds_99_percent_with_median_time_4_28_s()
           f"(95 % interval {lo:.2f}-{hi:.2f} s)")
     assert consistent_rate(k, 100, 0.99), f"{k}/100 successes reject the stated 99 %"  # k >= 97
     assert lo <= 4.28 <= hi
+
+
+def test_hybrid_vs_with_estimated_pose_succeeds_everywhere_with_median_time_4_32_s() -> None:
+    env = gym.make("vsenvs/IBVSReach-v0")
+    policy = make_baseline("hybrid-vs", env)
+    assert not policy.oracle
+    results = [rollout(env, policy, seed) for seed in range(100)]
+    env.close()
+    k = sum(info["is_success"] for info, _ in results)
+    times = np.array([t for _, t in results if np.isfinite(t)])
+    lo, hi = median_interval(times)
+    print(f"IBVSReach-v0 (panda), hybrid-vs: success {k} of 100, median time {np.median(times):.2f} s "
+          f"(95 % interval {lo:.2f}-{hi:.2f} s)")
+    assert consistent_rate(k, 100, 1.0), f"{k}/100 successes reject the stated 100 %"
+    assert lo <= 4.32 <= hi
 
 
 def test_active_sfm_reaches_the_depth_in_1_28_s_against_3_72_s_for_constant_velocity() -> None:
