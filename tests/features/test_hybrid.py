@@ -12,7 +12,7 @@ from vsenvs.features import (
     point_interaction,
     thetau_interaction,
 )
-from vsenvs.geometry import exp_so3, homogeneous, theta_u
+from vsenvs.geometry import exp_so3, homogeneous, skew, theta_u
 
 ANGLES = [0.0, 1e-7, 1e-3, 0.5, 1.5, 2.5, 3.0]
 
@@ -56,6 +56,11 @@ def test_2_5d_matrix_is_block_upper_triangular_with_the_stated_determinant():
     assert np.all(L[3:, :3] == 0.0)
     np.testing.assert_allclose(L[:2], point_interaction(x, y, Z), atol=0)
     np.testing.assert_allclose(L[3:], thetau_interaction(theta_u(cdMc[:3, :3]), "cdRc"), atol=0)
+    # the same block written with theta u' of cRc* = c*Rc^T: I - [theta u'/2]x + c(theta) [theta u']x^2
+    tu2 = theta_u(cdMc[:3, :3].T)
+    S = skew(tu2)
+    c = (1.0 - (np.sin(1.2) / 1.2) / (np.sin(0.6) / 0.6) ** 2) / 1.2**2
+    np.testing.assert_allclose(L[3:, 3:], np.eye(3) - 0.5 * S + c * S @ S, atol=1e-12)
     # det L = det(upper-left 3x3) det(L_thetau) = (-1/Z^3) / sinc^2(theta/2)
     sinc_half = np.sin(0.6) / 0.6
     np.testing.assert_allclose(np.linalg.det(L), -1.0 / (Z**3 * sinc_half**2), rtol=1e-12)
