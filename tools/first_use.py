@@ -2,13 +2,14 @@
 
     python tools/first_use.py [--envs ID ...] [--json PATH] [--keep]
 
-Builds the wheel of this checkout (``pip wheel --no-deps``), creates a new virtual environment in a temporary
-folder outside the repository, installs the wheel there (the core install: no extra, so no torch), and then, for
-every registered environment, in its own new process with an empty kernel cache (a new ``NUMBA_CACHE_DIR``), times
-``import vsenvs``, ``gym.make(id)``, the first ``reset(seed=0)`` and the first ``step``; then the same again in a
-second process that finds the kernels that first one cached. The machine's speed varies between days, so the same
-run measures two references beside them: ``python -c "import numpy"`` (median of 5 processes) and Pendulum-v1's
-``gym.make`` + first ``reset`` + first ``step`` in a new process. ``docs/first-use.md`` shows a table it printed.
+Builds the wheel of this checkout (``pip wheel --no-deps``, from a copy of it), creates a new virtual environment
+in a temporary folder outside the repository, installs the wheel there (the core install: no extra, so no torch),
+and then, for every registered environment, in its own new process with an empty kernel cache (a new
+``NUMBA_CACHE_DIR``), times ``import vsenvs``, ``gym.make(id)``, the first ``reset(seed=0)`` and the first ``step``;
+then the same again in a second process that finds the kernels the first one cached. The machine's speed varies
+between days, so the same run measures two references beside them: ``python -c "import numpy"`` (median of 5
+processes) and Pendulum-v1's ``gym.make`` + first ``reset`` + first ``step`` in a new process.
+``docs/first-use.md`` shows a table it printed.
 """
 
 from __future__ import annotations
@@ -63,8 +64,11 @@ def _clean_env(**extra: str) -> dict[str, str]:
 
 def install(work: Path) -> tuple[Path, float]:
     """Build the wheel, create a venv in ``work`` and install the wheel; return its python and the install time."""
-    wheels = work / "wheel"
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels), str(ROOT)],
+    wheels, source = work / "wheel", work / "source"
+    # a copy of the checkout: setuptools writes build/ and *.egg-info next to the sources it builds
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".git", ".venv", "build", "dist", "runs", "site",
+                                                                "*.egg-info", "__pycache__", ".*_cache"))
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels), str(source)],
          env=_clean_env())
     (wheel,) = wheels.glob("vsenvs-*.whl")
     _run([sys.executable, "-m", "venv", str(work / "venv")], env=_clean_env())
