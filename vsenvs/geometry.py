@@ -83,7 +83,9 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _rotation_defect(R: np.ndarray) -> float:
-    """``max |R^T R - I|``, or infinity when ``det R < 0`` (a reflection)."""
+    """``max |R^T R - I|``, or infinity when ``det R < 0`` (a reflection), of the top-left (3, 3) block of R (a
+    rotation (3, 3) or a pose (4, 4): passing the whole pose keeps one compiled specialisation, a C-contiguous one,
+    where the slice ``M[:3, :3]`` would add a second)."""
     worst = 0.0
     for i in range(3):
         for j in range(3):
@@ -121,7 +123,7 @@ def check_pose(name: str, M: object) -> np.ndarray:
             last row.
     """
     M = as_array(name, M, (4, 4))
-    if _rotation_defect(M[:3, :3]) > _ROT_TOL:
+    if _rotation_defect(M) > _ROT_TOL:
         check_rotation(f"{name}[:3, :3]", M[:3, :3])  # raises with the rotation's name
     if max(abs(M[3, 0]), abs(M[3, 1]), abs(M[3, 2]), abs(M[3, 3] - 1.0)) > _ROT_TOL:
         raise ValueError(f"{name} must have last row (0, 0, 0, 1), got {M[3].tolist()}")

@@ -248,8 +248,11 @@ def _integrate(yhat: np.ndarray, zhat: np.ndarray, Y0: np.ndarray, Y1: np.ndarra
         ya, yb = yb, ya
         za, zb = zb, za
     if n % 2 == 1:  # the last sub-step wrote into the buffers
-        yhat[:, :] = ya
-        zhat[:, :] = za
+        # element copies, not yhat[:, :] = ya (see vsenvs.sim.resolved_rate.kinematic_step_into)
+        for i in range(yhat.shape[0]):
+            for j in range(yhat.shape[1]):
+                yhat[i, j] = ya[i, j]
+                zhat[i, j] = za[i, j]
 
 
 def substeps(observer: DenseDepthObserver, twist: np.ndarray, dt: float) -> int:

@@ -160,8 +160,8 @@ def points_update_one(s0: np.ndarray, s1: np.ndarray, u: np.ndarray, s_hat: np.n
         if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(c)):
             raise FloatingPointError("observer state became non-finite; reduce alpha or the velocity")
         new_s[2 * k], new_s[2 * k + 1], new_c[k] = a0, a1, c
-    s_hat[:] = new_s
-    chi[:] = new_c
+    for k in range(N):  # element copies, not slice assignments (see resolved_rate.kinematic_step_into)
+        s_hat[2 * k], s_hat[2 * k + 1], chi[k] = new_s[2 * k], new_s[2 * k + 1], new_c[k]
     return n, points_sigma_min(s1, u)
 
 

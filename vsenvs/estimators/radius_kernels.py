@@ -91,7 +91,8 @@ def radius_update_one(m0: np.ndarray, m1: np.ndarray, u: np.ndarray, s_hat: np.n
         c = c + (h / 6.0) * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
     if not (math.isfinite(c) and math.isfinite(sh[0]) and math.isfinite(sh[1]) and math.isfinite(sh[2])):
         raise FloatingPointError("observer state became non-finite; reduce alpha or the velocity")
-    s_hat[:] = sh
+    for k in range(s_hat.shape[0]):  # element copies, not a slice assignment (see resolved_rate.kinematic_step_into)
+        s_hat[k] = sh[k]
     chi[0] = c
     r0, r1, r2 = _row(m1, u, has_axis)
     return n, r0 * r0 + r1 * r1 + r2 * r2

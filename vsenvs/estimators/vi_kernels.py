@@ -215,7 +215,9 @@ def vi_update(st: VIState, g: VIGains, k3: float, has_meas: bool, frame: np.ndar
             x[i] = alpha_R[i] * dt
         so3_exp_into(x, A)
         _mul_into(RB, A, B)
-        RB[:, :] = B
+        for i in range(3):  # element copies, not RB[:, :] = B (see vsenvs.sim.resolved_rate.kinematic_step_into)
+            for j in range(3):
+                RB[i, j] = B[i, j]
         for i in range(3):
             x[i] = alpha_C[i] * dt
         so3_exp_into(x, A)

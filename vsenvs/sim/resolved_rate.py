@@ -6,7 +6,8 @@ then loaded from the on-disk cache).
 * :func:`factorize`, :func:`solve`: damped least squares by a Cholesky factor of ``J J^T + lambda^2 I``, or, for a
   rank-deficient Jacobian without damping, by :func:`masked_svd` (one-sided Jacobi SVD on the free joints);
 * :func:`plan`: damped least squares with joint clamping and uniform velocity scaling;
-* :func:`kinematic_step`: the planned step corrected by chord-Newton iterations towards the constant-twist pose.
+* :func:`kinematic_step_into` (in place) and :func:`kinematic_step`: the planned step corrected by chord-Newton
+  iterations towards the constant-twist pose.
 
 Each function is documented in :mod:`vsenvs.sim.robots`' module docstring (the algorithm) and here (the arrays).
 Nothing here calls BLAS or LAPACK: the matrices are 6 x 7 and the loops are written out.
@@ -301,21 +302,24 @@ def plan(q0: np.ndarray, J: np.ndarray, r: np.ndarray, vmax_step: np.ndarray, lo
 
 
 @njit(cache=True)
-def kinematic_step(O: np.ndarray, tail: np.ndarray, q0: np.ndarray, M0: np.ndarray, J0: np.ndarray,
-                   u: np.ndarray, dt: float, velocity_limits: np.ndarray, velocity_margin: float,
-                   lower: np.ndarray, upper: np.ndarray, damping: float, threshold: float, iterations: int
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """One kinematic-mode step of the Panda for the camera twist u (6,) held dt seconds.
+def kinematic_step_into(O: np.ndarray, tail: np.ndarray, q: np.ndarray, M: np.ndarray, J: np.ndarray,
+                        qdot: np.ndarray, u: np.ndarray, dt: float, velocity_limits: np.ndarray,
+                        velocity_margin: float, lower: np.ndarray, upper: np.ndarray, damping: float,
+                        threshold: float, iterations: int) -> tuple[np.ndarray, bool]:
+    """One kinematic-mode step of the Panda for the camera twist u (6,) held dt seconds, in place.
 
     Args:
-        O, tail: the chain (:func:`panda_pose`); q0 (n,), M0 (4, 4), J0 (6, n): joints, camera pose and Jacobian
-            at the start of the step.
+        O, tail: the chain (:func:`panda_pose`); q (n,), M (4, 4), J (6, n): joints, camera pose and Jacobian,
+            overwritten from the start to the end of the step; qdot (n,) receives ``(q1 - q0) / dt``.
         velocity_limits: (n,) rad/s; the plan uses ``velocity_margin`` of them, the corrected step all of them.
         iterations: chord-Newton corrections towards ``M0 exp(J0 dq)``.
 
     Returns:
-        ``(q1 (n,), wMc1 (4, 4), J1 (6, n), applied (6,), limited)`` with ``applied = log(M0^-1 wMc1) / dt``.
+        ``(applied (6,), limited)`` with ``applied = log(M0^-1 wMc1) / dt``. (One call from Python boxes one
+        array instead of four; the environments step through it, and it holds the step's body rather than calling
+        :func:`kinematic_step`: one kernel less in the chain numba compiles one after the other on first use.)
     """
+    q0, M0, J0 = q, M, J  # read until the end, then overwritten
     n = q0.shape[0]
     dq, active, lam2, fac = plan(q0, J0, u * dt, velocity_margin * velocity_limits * dt, lower, upper, damping,
                                  threshold)
@@ -354,27 +358,34 @@ def kinematic_step(O: np.ndarray, tail: np.ndarray, q0: np.ndarray, M0: np.ndarr
         limited = True
     M1, J1 = panda_pose_jacobian(O, tail, q1)
     applied = se3_log(rigid_between(M0, M1)) / dt
-    return q1, M1, J1, applied, limited
+    for k in range(n):
+        qdot[k] = (q1[k] - q[k]) / dt
+        q[k] = q1[k]
+    # Element loops, not M[:, :] = M1: a slice assignment compiles numba's shape-mismatch message (string
+    # formatting, ~3 s of the first compilation) for a mismatch that cannot happen here.
+    for i in range(4):
+        for j in range(4):
+            M[i, j] = M1[i, j]
+    for i in range(J.shape[0]):
+        for j in range(J.shape[1]):
+            J[i, j] = J1[i, j]
+    return applied, limited
 
 
 @njit(cache=True)
-def kinematic_step_into(O: np.ndarray, tail: np.ndarray, q: np.ndarray, M: np.ndarray, J: np.ndarray,
-                        qdot: np.ndarray, u: np.ndarray, dt: float, velocity_limits: np.ndarray,
-                        velocity_margin: float, lower: np.ndarray, upper: np.ndarray, damping: float,
-                        threshold: float, iterations: int) -> tuple[np.ndarray, bool]:
-    """:func:`kinematic_step` that overwrites the state in place: q (n,), M (4, 4) and J (6, n) go from the start
-    to the end of the step, qdot (n,) receives ``(q1 - q0) / dt``.
+def kinematic_step(O: np.ndarray, tail: np.ndarray, q0: np.ndarray, M0: np.ndarray, J0: np.ndarray,
+                   u: np.ndarray, dt: float, velocity_limits: np.ndarray, velocity_margin: float,
+                   lower: np.ndarray, upper: np.ndarray, damping: float, threshold: float, iterations: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """:func:`kinematic_step_into` on copies of the state: q0 (n,), M0 (4, 4) and J0 (6, n) are left unchanged.
 
-    Returns ``(applied (6,), limited)``. (One call from Python boxes one array instead of four.)
+    Returns:
+        ``(q1 (n,), wMc1 (4, 4), J1 (6, n), applied (6,), limited)`` with ``applied = log(M0^-1 wMc1) / dt``.
     """
-    q1, M1, J1, applied, limited = kinematic_step(O, tail, q, M, J, u, dt, velocity_limits, velocity_margin,
-                                                  lower, upper, damping, threshold, iterations)
-    for k in range(q.shape[0]):
-        qdot[k] = (q1[k] - q[k]) / dt
-        q[k] = q1[k]
-    M[:, :] = M1
-    J[:, :] = J1
-    return applied, limited
+    q, M, J = q0.copy(), M0.copy(), J0.copy()
+    applied, limited = kinematic_step_into(O, tail, q, M, J, np.empty(q0.shape[0]), u, dt, velocity_limits,
+                                           velocity_margin, lower, upper, damping, threshold, iterations)
+    return q, M, J, applied, limited
 
 
 @njit(cache=True)
