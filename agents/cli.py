@@ -193,6 +193,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("speed", help="throughput of every environment side by side with references (see vsenvs speed "
                    "--help)", add_help=False)
 
+    from vsenvs import compile as compile_
+
+    p_compile = sub.add_parser("compile", help="compile and cache the numba kernels of the environments",
+                               description=compile_.__doc__.split("\n\n")[0])
+    compile_.build_parser(p_compile).set_defaults(func=lambda ns: compile_.main(args=ns))
+
     from agents import soak
 
     p_soak = sub.add_parser("soak", help="a long run through every env, mode and robot that fails on leaks or "

@@ -1,21 +1,37 @@
-"""``python -m vsenvs.compile``: compile and cache every numba kernel of the environments once, after installation.
+"""``vsenvs compile`` (also ``python -m vsenvs.compile``): compile and cache the numba kernels of the environments.
 
-The kernels are compiled on first use (``cache=True``), which makes the first ``reset`` + ``step`` of an environment
-in a fresh installation take 15-30 s (the figures are in the README). This command runs every environment (both
-robots, projected and detected features, the rendered observation) and the batched vector environment for a few
-steps, so that the kernels are in the cache (next to the sources, or in ``NUMBA_CACHE_DIR``; see
-:mod:`vsenvs`) and later processes load them in about a second. ``make install`` (and so every ``make`` target)
-runs it.
+The kernels are compiled on first use (``cache=True``) and cached (next to the sources, or in ``NUMBA_CACHE_DIR``;
+see :mod:`vsenvs`); later processes load them from the cache in about a second. Two ways to fill the cache:
 
-Usage: ``python -m vsenvs.compile [--envs ID ...] [--quiet]``.
+* by default, every environment of ``--envs`` (default: all) is run with each robot it accepts, with projected and
+  with detected (``measurement="image"``) features and ``obs_mode="rgb+features"``, plus the batched vector
+  environment, for a few steps: everything any configuration calls is compiled (``make install`` runs this);
+* ``--kernels`` compiles only the kernel selection of each environment's default configuration (the kernels its
+  ``gym.make``, first ``reset`` and first ``step`` call, with the argument types they are called with, listed in
+  ``vsenvs/kernels.json``), in parallel over ``--workers`` processes. Making an environment whose selection is not
+  in the cache does the same by itself (:func:`warm_up`), so a first ``reset`` + ``step`` waits for that parallel
+  compilation instead of compiling the kernels one after the other as they are first called.
+
+The selection is recorded by ``--record`` (run it after changing a kernel or what an environment calls; a test
+checks that it covers every kernel of each environment's first reset and step).
+
+Usage: ``vsenvs compile [--envs ID ...] [--kernels] [--workers N] [--quiet]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import base64
+import importlib
+import json
+import os
+import pickle
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +39,16 @@ import numpy as np
 import vsenvs
 from vsenvs.registry import ROBOTS, env_spec
 
-__all__ = ["compile_kernels", "main"]
+__all__ = ["compile_kernels", "compile_selection", "warm_up", "kernel_selection", "record_selection",
+           "compile_workers", "KERNELS_FILE", "build_parser", "main"]
+
+#: The per-environment kernel selection (written by ``vsenvs compile --record``).
+KERNELS_FILE: Path = Path(__file__).with_name("kernels.json")
+#: Environment variable: the number of processes a warm-up compiles in (``1``: only the calling process).
+WORKERS_VARIABLE = "VSENVS_COMPILE_WORKERS"
+_MIN_PARALLEL = 4  # fewer missing kernels than this are compiled by the calling process alone
+_TIMEOUT = 900.0  # s: a warm-up gives up waiting after this (the kernels left compile on first call)
+_warmed: set[str] = set()
 
 
 def compile_kernels(env_ids: Sequence[str] | None = None, steps: int = 3,
@@ -72,18 +97,387 @@ def compile_kernels(env_ids: Sequence[str] | None = None, steps: int = 3,
     return seconds
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m vsenvs.compile", description=__doc__.split("\n\n")[0])
+# ===================================================================== the kernel selection
+def _first_use(env_id: str) -> None:
+    """What the selection of ``env_id`` covers: ``gym.make`` with the defaults, ``reset(seed=0)``, one step."""
+    env = gym.make(env_id)
+    try:
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        env.step(env.action_space.sample())
+    finally:
+        env.close()
+
+
+def _dispatchers() -> dict[str, object]:
+    """Every numba dispatcher defined at module level in an imported ``vsenvs`` module, by ``"module:name"``."""
+    from numba.core.dispatcher import Dispatcher
+
+    found = {}
+    for name, module in list(sys.modules.items()):
+        if module is None or not (name == "vsenvs" or name.startswith("vsenvs.")):
+            continue
+        for obj in list(vars(module).values()):
+            if isinstance(obj, Dispatcher) and obj.py_func.__module__ == name:
+                found[f"{name}:{obj.py_func.__qualname__}"] = obj
+    return found
+
+
+def _kernel(key: str):
+    """The dispatcher named ``"module:name"`` (its module imported), or None when there is none by that name."""
+    from numba.core.dispatcher import Dispatcher
+
+    module, _, name = key.partition(":")
+    try:
+        d = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError):
+        return None
+    return d if isinstance(d, Dispatcher) else None
+
+
+def _type_names() -> dict[str, object]:
+    """The names that ``repr`` of a numba type uses (``Array(float64, 2, 'C', False, aligned=True)``)."""
+    from numba.core import types
+
+    names = {k: v for k, v in vars(types).items() if not k.startswith("_")}
+    names["bool"] = types.boolean
+    return names
+
+
+_PICKLED = "pickle:"
+
+
+def _parse_type(text: str, names: dict[str, object]):
+    """The numba type written by :func:`_type_text`."""
+    if text.startswith(_PICKLED):  # written by this package's own recording, read as the package's code is
+        return pickle.loads(base64.b64decode(text[len(_PICKLED):]))  # noqa: S301
+    return eval(text, {"__builtins__": {}}, names)  # noqa: S307 -- the reprs written by record_selection
+
+
+def _type_text(t, names: dict[str, object]) -> str:
+    """``repr`` of a numba type when it rebuilds it (arrays, scalars, tuples), else its pickle (named tuples)."""
+    text = repr(t)
+    try:
+        if _parse_type(text, names) == t:
+            return text
+    except Exception:  # noqa: BLE001 -- a repr that is not an expression of numba.core.types
+        pass
+    return _PICKLED + base64.b64encode(pickle.dumps(t)).decode("ascii")
+
+
+def _record_in_this_process(env_id: str) -> list[dict]:
+    """Run :func:`_first_use` and return what it compiled: ``[{"kernel", "args", "seconds"}]`` (needs an empty
+    cache to time each kernel; kernels loaded from the cache are listed with 0 s)."""
+    from numba.core import event
+
+    stack: list[list] = []  # [key or None, start, seconds of the kernels compiled inside]
+    seconds: dict[tuple[str, tuple[str, ...]], float] = {}
+
+    class Timer(event.Listener):
+        def on_start(self, ev):
+            d = ev.data["dispatcher"]
+            mod = d.py_func.__module__
+            key = f"{mod}:{d.py_func.__qualname__}" if mod == "vsenvs" or mod.startswith("vsenvs.") else None
+            stack.append([key, time.perf_counter(), 0.0, tuple(repr(a) for a in ev.data["args"])])
+
+        def on_end(self, ev):
+            key, start, inner, args = stack.pop()
+            duration = time.perf_counter() - start
+            if key is not None:
+                seconds[key, args] = duration - inner
+            for frame in reversed(stack):  # the nearest enclosing vsenvs kernel
+                if frame[0] is not None:
+                    frame[2] += duration if key is not None else 0.0
+                    break
+
+    listener = Timer()
+    event.register("numba:compile", listener)
+    try:
+        _first_use(env_id)
+    finally:
+        event.unregister("numba:compile", listener)
+    names = _type_names()
+    rows = []
+    for key, d in sorted(_dispatchers().items()):
+        for sig in d.signatures:
+            args = [_type_text(a, names) for a in sig]
+            if tuple(_parse_type(a, names) for a in args) != tuple(sig):
+                continue  # a type that neither its repr nor its pickle rebuilds: compiled on first call
+            seconds_key = (key, tuple(repr(a) for a in sig))
+            rows.append({"kernel": key, "args": args, "seconds": round(seconds.get(seconds_key, 0.0), 3)})
+    return rows
+
+
+def _record_one(env_id: str) -> list[dict]:
+    """:func:`_record_in_this_process` of ``env_id`` in a new process with an empty cache."""
+    with tempfile.TemporaryDirectory(prefix="vsenvs-record-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, **{WORKERS_VARIABLE: "0"})
+        code = ("import json, sys; from vsenvs.compile import _record_in_this_process as r; "
+                "print(json.dumps(r(sys.argv[1])))")
+        result = subprocess.run([sys.executable, "-c", code, env_id], env=env, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"recording the kernels of {env_id} failed:\n{result.stderr}")
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def _write_selection(path: Path | str, recorded: dict[str, list[dict]]) -> None:
+    """Merge ``recorded`` into the selection file at ``path`` (the other ids keep theirs), atomically."""
+    import numba
+
+    try:
+        selection = {**json.loads(Path(path).read_text()).get("envs", {}), **recorded}
+    except (OSError, ValueError):
+        selection = dict(recorded)
+    selection = {env_id: selection[env_id] for env_id in vsenvs.ENV_IDS if env_id in selection}
+    data = {"numba": numba.__version__, "what": "per environment: the kernels (module:name, argument types) that "
+            "gym.make(id), reset(seed=0) and one step call; written by `vsenvs compile --record`",
+            "envs": selection}
+    tmp = Path(path).with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)
+
+
+def record_selection(env_ids: Sequence[str] | None = None, path: Path | str = KERNELS_FILE, workers: int = 2,
+                     log: bool = False) -> dict[str, list[dict]]:
+    """Record the kernel selection of every id of ``env_ids`` (default: all), each in a new process with an empty
+    cache (``workers`` at a time), and merge it into ``path`` (JSON) as each finishes. Returns the selection of
+    ``env_ids``."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    ids = tuple(vsenvs.ENV_IDS if not env_ids else env_ids)
+    for env_id in ids:
+        env_spec(env_id)
+    recorded: dict[str, list[dict]] = {}
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        futures = {pool.submit(_record_one, env_id): env_id for env_id in ids}
+        for future in as_completed(futures):
+            env_id = futures[future]
+            recorded[env_id] = future.result()
+            _write_selection(path, {env_id: recorded[env_id]})
+            if log:
+                print(f"{env_id:<32} {len(recorded[env_id]):3d} kernels", flush=True)
+    return {env_id: recorded[env_id] for env_id in ids}
+
+
+def kernel_selection(env_id: str, path: Path | str = KERNELS_FILE) -> list[dict]:
+    """The recorded kernel selection of ``env_id``'s default configuration: ``[{"kernel", "args", "seconds"}]``
+    (empty when none was recorded)."""
+    env_spec(env_id)
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return []
+    return list(data.get("envs", {}).get(env_id, []))
+
+
+# ===================================================================== parallel compilation
+def compile_workers() -> int:
+    """How many processes a warm-up compiles in: ``$VSENVS_COMPILE_WORKERS`` (``0`` or ``1``: only the calling
+    process), else the cores this process may use, at most 4."""
+    value = os.environ.get(WORKERS_VARIABLE, "")
+    if value.strip():
+        try:
+            return max(1, int(value))
+        except ValueError:
+            raise ValueError(f"{WORKERS_VARIABLE} must be an integer, got {value!r}") from None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cores, 4))
+
+
+def _is_cached(d, sig) -> bool:
+    """Whether numba's on-disk cache holds ``d`` compiled for ``sig`` (reads the index only)."""
+    try:
+        cache = d._cache
+        index = cache._cache_file._load_index()
+        return cache._index_key(sig, d.targetctx.codegen()) in index
+    except Exception:  # a numba without these internals: say no, the compile then finds it in the cache
+        return False
+
+
+def _tasks(rows: Sequence[dict]) -> list[dict]:
+    """The compile tasks of a selection: one per kernel (all its signatures, in one process: numba writes one index
+    per kernel), with the kernels it calls among them and a priority (the longest chain of compile seconds from it
+    to a kernel nothing calls: the chain that bounds the total time)."""
+    by_kernel: dict[str, dict] = {}
+    for row in rows:
+        task = by_kernel.setdefault(row["kernel"], {"kernel": row["kernel"], "sigs": [], "seconds": 0.0})
+        task["sigs"].append(row["args"])
+        task["seconds"] += float(row.get("seconds", 0.0))
+    for key, task in by_kernel.items():
+        d = _kernel(key)
+        names = d.py_func.__code__.co_names if d is not None else ()
+        glob = d.py_func.__globals__ if d is not None else {}
+        callees = {f"{g.py_func.__module__}:{g.py_func.__qualname__}" for n in names
+                   if (g := glob.get(n)) is not None and hasattr(g, "py_func")}
+        task["calls"] = sorted(c for c in callees if c in by_kernel and c != key)
+    callers: dict[str, list[str]] = {k: [] for k in by_kernel}
+    for key, task in by_kernel.items():
+        for callee in task["calls"]:
+            callers[callee].append(key)
+    rank: dict[str, float] = {}
+
+    def chain(key: str, seen: tuple[str, ...] = ()) -> float:
+        if key not in rank:
+            up = [chain(c, seen + (key,)) for c in callers[key] if c not in seen]
+            rank[key] = by_kernel[key]["seconds"] + max(up, default=0.0)
+        return rank[key]
+
+    for key in by_kernel:
+        by_kernel[key]["rank"] = chain(key)
+    return sorted(by_kernel.values(), key=lambda t: -t["rank"])
+
+
+def _run_tasks(folder: Path, tasks: list[dict], helpers: Sequence[subprocess.Popen] = (),
+               parent: int | None = None) -> int:
+    """Take part in compiling ``tasks``: claim (an exclusive file in ``folder``) the task of highest priority whose
+    callees are compiled, compile it into the cache, mark it done; until every task is done. Returns the number of
+    tasks this process compiled. Gives up when the processes holding the tasks left are gone."""
+    names = _type_names()
+    index = {t["kernel"]: i for i, t in enumerate(tasks)}
+    done: set[int] = set()
+    compiled = 0
+    deadline = time.monotonic() + _TIMEOUT
+    while len(done) < len(tasks) and time.monotonic() < deadline:
+        done.update(i for i in range(len(tasks)) if i not in done and (folder / f"{i}.done").exists())
+        chosen = None
+        for i, task in enumerate(tasks):
+            if i in done or (folder / f"{i}.claim").exists():
+                continue
+            if all(index[c] in done for c in task["calls"]):
+                try:
+                    os.close(os.open(folder / f"{i}.claim", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+                except FileExistsError:
+                    continue
+                chosen = i
+                break
+        if chosen is None:
+            if len(done) == len(tasks):
+                break
+            if parent is not None and os.getppid() != parent:
+                break  # the process that asked is gone
+            if helpers and not parent and all(p.poll() is not None for p in helpers):
+                if all((folder / f"{i}.claim").exists() for i in range(len(tasks)) if i not in done):
+                    break  # the tasks left were claimed by helpers that ended: they compile on first call
+            time.sleep(0.005)
+            continue
+        task = tasks[chosen]
+        try:
+            d = _kernel(task["kernel"])
+            if d is not None:
+                for sig in task["sigs"]:
+                    d.compile(tuple(_parse_type(a, names) for a in sig))
+                compiled += 1
+        except Exception:  # noqa: BLE001 -- a kernel that fails here compiles (and reports) on its first call
+            pass
+        (folder / f"{chosen}.done").touch()
+        done.add(chosen)
+    return compiled
+
+
+def compile_selection(rows: Sequence[dict], workers: int | None = None) -> dict[str, int]:
+    """Compile the kernels of ``rows`` (a :func:`kernel_selection`) that the cache lacks, in ``workers`` processes
+    (default :func:`compile_workers`): this one and ``workers - 1`` helpers, each taking the next kernel whose callees
+    are compiled, longest chain first. Returns ``{"kernels", "missing", "compiled", "helpers"}``."""
+    workers = compile_workers() if workers is None else max(1, int(workers))
+    names = _type_names()
+    missing = []
+    for row in rows:
+        d = _kernel(row["kernel"])
+        if d is None:
+            continue  # a selection older than the code: what it meant compiles on first call
+        sig = tuple(_parse_type(a, names) for a in row["args"])
+        if tuple(sig) not in d.overloads and not _is_cached(d, sig):
+            missing.append(row)
+    result = {"kernels": len(rows), "missing": len(missing), "compiled": 0, "helpers": 0}
+    if not missing:
+        return result
+    tasks = _tasks(missing)
+    with tempfile.TemporaryDirectory(prefix="vsenvs-compile-") as folder:
+        Path(folder, "tasks.json").write_text(json.dumps(tasks))
+        helpers: list[subprocess.Popen] = []
+        if workers > 1 and len(tasks) >= _MIN_PARALLEL and sys.executable:
+            env = dict(os.environ, **{WORKERS_VARIABLE: "1"})
+            here = str(Path(vsenvs.__file__).resolve().parent.parent)
+            if here not in {str(Path(p).resolve()) for p in sys.path if p}:  # put there at run time: pass it on
+                env["PYTHONPATH"] = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)
+            for _ in range(workers - 1):
+                helpers.append(subprocess.Popen(
+                    [sys.executable, "-m", "vsenvs.compile", "--worker", folder, "--parent", str(os.getpid())],
+                    env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        try:
+            result["compiled"] = _run_tasks(Path(folder), tasks, helpers)
+        finally:
+            for p in helpers:
+                try:
+                    p.wait(timeout=_TIMEOUT)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+        result["helpers"] = len(helpers)
+    return result
+
+
+def warm_up(env_id: str, workers: int | None = None) -> dict[str, int] | None:
+    """Compile the kernel selection of ``env_id`` that the cache lacks, in parallel (:func:`compile_selection`),
+    once per process and id. The environments call it when made with their default robot; ``None`` when this
+    process did it before or ``$VSENVS_COMPILE_WORKERS`` is ``0``."""
+    if env_id in _warmed or os.environ.get(WORKERS_VARIABLE, "").strip() == "0":
+        return None
+    _warmed.add(env_id)
+    return compile_selection(kernel_selection(env_id), workers)
+
+
+# ===================================================================== command line
+def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The options of ``vsenvs compile`` (and ``python -m vsenvs.compile``), on ``parser`` when given."""
+    if parser is None:
+        parser = argparse.ArgumentParser(prog="python -m vsenvs.compile", description=__doc__.split("\n\n")[0])
     parser.add_argument("--envs", nargs="*", default=None, metavar="ID", help="environment ids (default: all)")
+    parser.add_argument("--kernels", action="store_true",
+                        help="compile only the recorded kernel selection of each id's default configuration, in "
+                             "parallel (default: run every configuration of each id)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help=f"processes for --kernels (default: ${WORKERS_VARIABLE}, else the usable cores, <= 4)")
+    parser.add_argument("--record", action="store_true",
+                        help="record the kernel selection of the ids into vsenvs/kernels.json (for maintainers)")
     parser.add_argument("--quiet", action="store_true", help="print nothing")
-    ns = parser.parse_args(argv)
+    parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--parent", type=int, default=None, help=argparse.SUPPRESS)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None, args: argparse.Namespace | None = None) -> int:
+    """Run the command on ``argv`` (or on already parsed ``args``); invalid arguments exit with status 2."""
+    parser = build_parser()
+    ns = parser.parse_args(argv) if args is None else args  # parsed by `vsenvs compile`, which reports errors
+    if ns.worker is not None:  # a helper of compile_selection
+        tasks = json.loads(Path(ns.worker, "tasks.json").read_text())
+        _run_tasks(Path(ns.worker), tasks, parent=ns.parent)
+        return 0
     start = time.perf_counter()
     try:
-        compile_kernels(ns.envs, log=not ns.quiet)
+        if ns.workers is not None and ns.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {ns.workers}")
+        if ns.record:
+            record_selection(ns.envs, workers=ns.workers or 2, log=not ns.quiet)
+        elif ns.kernels:
+            ids = tuple(vsenvs.ENV_IDS if not ns.envs else ns.envs)
+            rows = {}
+            for env_id in ids:
+                for row in kernel_selection(env_id):
+                    rows[row["kernel"], tuple(row["args"])] = row
+            result = compile_selection(list(rows.values()), ns.workers)
+            if not ns.quiet:
+                print(f"{result['kernels']} kernels selected, {result['missing']} not cached, compiled in "
+                      f"{1 + result['helpers']} processes", flush=True)
+        else:
+            compile_kernels(ns.envs, log=not ns.quiet)
     except ValueError as exc:
+        if args is not None:
+            raise
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     if not ns.quiet:
-        print(f"compiled and cached in {time.perf_counter() - start:.1f} s", flush=True)
+        print(f"done in {time.perf_counter() - start:.1f} s", flush=True)
     return 0
 
 

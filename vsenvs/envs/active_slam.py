@@ -295,6 +295,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             weights[key] = check_nonnegative(f"reward_weights[{key!r}]", value)
         self.reward_weights = weights
 
+        self._warm_up_kernels(self.robot_name)
         self.sim = Simulation()
         self.robot = DiffDriveRobot(self.sim, odometry_noise=self.odometry_noise)
         eMc = self.robot.eMc

@@ -239,6 +239,19 @@ class SimulationLifecycle:
 
     _closed: bool
 
+    def _warm_up_kernels(self, robot: str) -> None:
+        """Before anything is compiled: when ``robot`` is the default one, compile the kernels the default
+        configuration's first reset and step call that the cache lacks, in parallel (:func:`vsenvs.compile.warm_up`;
+        once per process and id; nothing when they are cached)."""
+        try:
+            spec = spec_of_class(type(self))
+        except ValueError:
+            return
+        if robot == spec.robots[0]:
+            from vsenvs.compile import warm_up
+
+            warm_up(spec.id)
+
     def _forget_episode(self) -> None:
         raise NotImplementedError
 
@@ -361,6 +374,7 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         self._base_rules = (cls._reward_terms is VisualServoEnv._reward_terms
                             and cls._success_now is VisualServoEnv._success_now)
 
+        self._warm_up_kernels(self.robot_name)
         self.sim = Simulation()
         self.robot = self._make_robot()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
