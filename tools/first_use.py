@@ -78,12 +78,13 @@ def install(work: Path) -> tuple[Path, float]:
     return python, time.perf_counter() - start
 
 
-def probe(python: Path, env_id: str, cache: Path, cwd: Path) -> dict[str, float]:
+def probe(python: Path, env_id: str, cache: Path, cwd: Path, workers: str | None = None) -> dict[str, float]:
     """The seconds of import, make, first reset and first step of ``env_id`` in a new process, its wall time
-    (``process``) and the CPU time of it and its children (``cpu``)."""
+    (``process``) and the CPU time of it and its children (``cpu``); ``workers`` sets ``VSENVS_COMPILE_WORKERS``."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    result = _run([str(python), "-c", PROBE, env_id], env=_clean_env(NUMBA_CACHE_DIR=str(cache)), cwd=cwd)
+    extra = {"NUMBA_CACHE_DIR": str(cache)} | ({} if workers is None else {"VSENVS_COMPILE_WORKERS": workers})
+    result = _run([str(python), "-c", PROBE, env_id], env=_clean_env(**extra), cwd=cwd)
     row = json.loads(result.stdout.strip().splitlines()[-1])
     row["process"] = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the process and the compile helpers it waited for
@@ -103,20 +104,25 @@ def import_numpy(python: Path, cwd: Path, repeats: int = 5) -> float:
 
 def table(report: dict) -> str:
     """The Markdown table of a report (seconds)."""
+    serial = any("serial" in row for row in report["envs"].values())
     lines = ["| environment | import vsenvs | gym.make | first reset | first step | import + make + reset + step "
-             "| CPU time (all processes) | the same, kernels cached |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| CPU time (all processes) | the same, kernels cached |"
+             + (" the same, compiled on first call (VSENVS_COMPILE_WORKERS=0) |" if serial else ""),
+             "|---|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if serial else "")]
+
+    def total(row: dict) -> float:
+        return row["import"] + row["make"] + row["reset"] + row["step"]
+
     for env_id, row in report["envs"].items():
-        first, cached = row["first"], row["cached"]
-        total = first["import"] + first["make"] + first["reset"] + first["step"]
-        again = cached["import"] + cached["make"] + cached["reset"] + cached["step"]
+        first = row["first"]
         lines.append(f"| `{env_id}` | {first['import']:.1f} | {first['make']:.1f} | {first['reset']:.1f} "
-                     f"| {first['step']:.1f} | **{total:.1f}** | {first['cpu']:.1f} | {again:.1f} |")
+                     f"| {first['step']:.1f} | **{total(first):.1f}** | {first['cpu']:.1f} "
+                     f"| {total(row['cached']):.1f} |" + (f" {total(row['serial']):.1f} |" if "serial" in row else ""))
     ref = report["references"]
-    pend = ref["Pendulum-v1"]
     lines += ["", "| reference (same run) | seconds |", "|---|---:|",
-              f"| `python -c \"import numpy\"` (median of 5 processes) | {ref['import numpy']:.2f} |",
-              f"| Pendulum-v1: import gymnasium + make + first reset + first step | "
-              f"{pend['import'] + pend['make'] + pend['reset'] + pend['step']:.2f} |",
+              f"| `python -c \"import numpy\"` (median of 5 processes), before / after the environments | "
+              f"{ref['import numpy']:.2f} / {ref['import numpy (after)']:.2f} |",
+              f"| Pendulum-v1: import gymnasium + make + first reset + first step | {total(ref['Pendulum-v1']):.2f} |",
               f"| `pip install` of the wheel (core, from the local index) | {report['install']:.1f} |"]
     return "\n".join(lines)
 
@@ -126,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--envs", nargs="*", default=None, metavar="ID", help="environment ids (default: all)")
     parser.add_argument("--json", default=None, help="also write the measurements to this JSON file")
     parser.add_argument("--keep", action="store_true", help="keep the temporary folder (its path is printed)")
+    parser.add_argument("--serial", action="store_true",
+                        help="also time each first use without the parallel warm-up (VSENVS_COMPILE_WORKERS=0)")
     ns = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="vsenvs-first-use-"))
     if work.resolve().is_relative_to(ROOT):
@@ -139,17 +147,21 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             raise SystemExit(f"--envs: unknown ids {unknown}; registered: {', '.join(out)}")
         report: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "install": install_seconds,
-                        "cpu_count": os.cpu_count(), "envs": {}}
+                        "cpu_count": os.cpu_count(), "load_average_start": os.getloadavg()[0], "envs": {}}
         report["references"] = {"import numpy": import_numpy(python, work)}
         for env_id in env_ids:
             cache = work / "cache" / env_id.replace("/", "_")
             first = probe(python, env_id, cache, work)
             cached = probe(python, env_id, cache, work)
             report["envs"][env_id] = {"first": first, "cached": cached}
+            if ns.serial:
+                report["envs"][env_id]["serial"] = probe(python, env_id, work / "cache" / f"{env_id}-serial".replace(
+                    "/", "_"), work, workers="0")
             print(f"{env_id:<32} first {first['process']:6.1f} s, cached {cached['process']:5.1f} s",
                   file=sys.stderr, flush=True)
         report["references"]["Pendulum-v1"] = probe(python, "Pendulum-v1", work / "cache" / "pendulum", work)
         report["references"]["import numpy (after)"] = import_numpy(python, work)
+        report["load_average_end"] = os.getloadavg()[0]
     finally:
         if ns.keep:
             print(f"kept {work}", file=sys.stderr)
@@ -157,7 +169,10 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(work, ignore_errors=True)
     if ns.json:
         Path(ns.json).write_text(json.dumps(report, indent=2) + "\n")
-    print(f"Measured {report['date']} on {report['cpu_count']} cores: `python tools/first_use.py`\n")
+    command = "python tools/first_use.py" + (" --serial" if ns.serial else "")
+    print(f"Measured {report['date']} on {report['cpu_count']} cores (1-minute load average "
+          f"{report['load_average_start']:.1f} at the start, {report['load_average_end']:.1f} at the end): "
+          f"`{command}`\n")
     print(table(report))
     return 0
 
