@@ -7,6 +7,7 @@ namespace (``unshare -m``), which refuses writes even to root (file modes do not
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -100,3 +101,33 @@ def test_an_environment_runs_from_a_read_only_install(tmp_path):
     result = _run_read_only(tmp_path, code)
     assert result.returncode == 0, result.stderr
     assert len(_cached_kernels(tmp_path / "home" / ".cache" / "vsenvs" / "numba")) >= 5
+
+
+@pytest.mark.slow
+def test_the_parallel_warm_up_of_a_read_only_install_caches_in_the_user_folder(tmp_path):
+    code = """
+        import os, json, gymnasium as gym, vsenvs, vsenvs.compile as vc
+        from numba.core import event
+        results, compiled = [], []
+        original = vc.compile_selection
+        vc.compile_selection = lambda rows, workers=None: results.append(original(rows, workers)) or results[-1]
+        os.environ["VSENVS_COMPILE_WORKERS"] = "2"
+        env = gym.make("vsenvs/PointDepth-v0")
+        class Listener(event.Listener):
+            def on_start(self, ev):
+                pass
+            def on_end(self, ev):
+                compiled.append(ev.data["dispatcher"].py_func.__qualname__)
+        event.register("numba:compile", Listener())
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        env.step(env.action_space.sample())
+        print(json.dumps([results, compiled]))
+    """
+    result = _run_read_only(tmp_path, code)
+    assert result.returncode == 0, result.stderr
+    (warm,), compiled = json.loads(result.stdout.strip().splitlines()[-1])
+    assert warm["missing"] > 0 and warm["helpers"] == 1
+    assert compiled == [], "reset or step compiled: the helper did not write where the process reads"
+    assert _cached_kernels(tmp_path / "home" / ".cache" / "vsenvs" / "numba")
+    assert not list((tmp_path / "site").rglob("__pycache__"))
