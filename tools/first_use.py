@@ -104,7 +104,7 @@ def import_numpy(python: Path, cwd: Path, repeats: int = 5) -> float:
 
 def table(report: dict) -> str:
     """The Markdown table of a report (seconds)."""
-    serial = any("serial" in row for row in report["envs"].values())
+    serial = any("serial" in row for row in report["envs"].values() if "error" not in row)
     lines = ["| environment | import vsenvs | gym.make | first reset | first step | import + make + reset + step "
              "| CPU time (all processes) | the same, kernels cached |"
              + (" the same, compiled on first call (VSENVS_COMPILE_WORKERS=0) |" if serial else ""),
@@ -114,6 +114,9 @@ def table(report: dict) -> str:
         return row["import"] + row["make"] + row["reset"] + row["step"]
 
     for env_id, row in report["envs"].items():
+        if "error" in row:
+            lines.append(f"| `{env_id}` | fails: `{row['error']}` |" + " |" * (7 if serial else 6))
+            continue
         first = row["first"]
         lines.append(f"| `{env_id}` | {first['import']:.1f} | {first['make']:.1f} | {first['reset']:.1f} "
                      f"| {first['step']:.1f} | **{total(first):.1f}** | {first['cpu']:.1f} "
@@ -151,7 +154,12 @@ def main(argv: list[str] | None = None) -> int:
         report["references"] = {"import numpy": import_numpy(python, work)}
         for env_id in env_ids:
             cache = work / "cache" / env_id.replace("/", "_")
-            first = probe(python, env_id, cache, work)
+            try:
+                first = probe(python, env_id, cache, work)
+            except RuntimeError as exc:  # reported in the table, the others still measured
+                report["envs"][env_id] = {"error": str(exc).strip().splitlines()[-1]}
+                print(f"{env_id:<32} failed: {report['envs'][env_id]['error']}", file=sys.stderr, flush=True)
+                continue
             cached = probe(python, env_id, cache, work)
             report["envs"][env_id] = {"first": first, "cached": cached}
             if ns.serial:
