@@ -464,8 +464,14 @@ def main(argv: Sequence[str] | None = None, args: argparse.Namespace | None = No
             ids = tuple(vsenvs.ENV_IDS if not ns.envs else ns.envs)
             rows = {}
             for env_id in ids:
-                for row in kernel_selection(env_id):
+                selection = kernel_selection(env_id)
+                for row in selection:
                     rows[row["kernel"], tuple(row["args"])] = row
+                if not ns.quiet and selection:  # the recorded seconds: the bound the longest chain sets
+                    tasks = _tasks(selection)
+                    print(f"{env_id:<32} {len(tasks):3d} kernels, {sum(t['seconds'] for t in tasks):6.1f} s of "
+                          f"compilation when recorded, the longest chain of callees {tasks[0]['rank']:6.1f} s "
+                          f"(from {tasks[0]['kernel']})", flush=True)
             result = compile_selection(list(rows.values()), ns.workers)
             if not ns.quiet:
                 print(f"{result['kernels']} kernels selected, {result['missing']} not cached, compiled in "
