@@ -24,6 +24,7 @@ from vsenvs.compile import (
     KERNELS_FILE,
     _kernel,
     _parse_type,
+    _run_tasks,
     _tasks,
     _type_names,
     _type_text,
@@ -168,3 +169,18 @@ def test_making_an_environment_with_an_empty_cache_compiles_its_selection_in_par
     assert [c for c in out["compiled"] if c[0] != "make"] == [], "reset or step compiled a kernel"
     again = json.loads(_run(["-c", FIRST_USE, "vsenvs/IBVSReach-v0"], cache, "2").stdout.strip().splitlines()[-1])
     assert again["compiled"] == [] and again["warm_up"][0]["missing"] == 0 and again["warm_up"][0]["helpers"] == 0
+
+
+def test_the_scheduler_ends_on_kernels_calling_each_other_and_on_helpers_that_died(tmp_path):
+    # names of no kernel: nothing compiles, only the claims and the done marks are exercised
+    cycle = [{"kernel": "x:a", "sigs": [], "calls": ["x:b"]}, {"kernel": "x:b", "sigs": [], "calls": ["x:a"]}]
+    (tmp_path / "cycle").mkdir()
+    _run_tasks(tmp_path / "cycle", cycle)
+    assert sorted(p.name for p in (tmp_path / "cycle").iterdir()) == ["0.claim", "0.done", "1.claim", "1.done"]
+    chain = [{"kernel": "x:a", "sigs": [], "calls": []}, {"kernel": "x:b", "sigs": [], "calls": ["x:a"]}]
+    (tmp_path / "dead").mkdir()
+    (tmp_path / "dead" / "0.claim").touch()  # claimed by a helper that then died
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    _run_tasks(tmp_path / "dead", chain, [dead])
+    assert (tmp_path / "dead" / "1.done").exists() and not (tmp_path / "dead" / "0.done").exists()

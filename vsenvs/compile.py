@@ -355,11 +355,22 @@ def _run_tasks(folder: Path, tasks: list[dict], helpers: Sequence[subprocess.Pop
                 break
             if parent is not None and os.getppid() != parent:
                 break  # the process that asked is gone
-            if helpers and not parent and all(p.poll() is not None for p in helpers):
-                if all((folder / f"{i}.claim").exists() for i in range(len(tasks)) if i not in done):
-                    break  # the tasks left were claimed by helpers that ended: they compile on first call
-            time.sleep(0.005)
-            continue
+            claimed = [i for i in range(len(tasks)) if i not in done and (folder / f"{i}.claim").exists()]
+            if claimed and helpers and all(p.poll() is not None for p in helpers):
+                done.update(claimed)  # claimed by helpers that ended: those compile on their first call
+                continue
+            if not claimed:  # nobody works on a callee (kernels calling each other): take one anyway
+                for i in range(len(tasks)):
+                    if i not in done:
+                        try:
+                            os.close(os.open(folder / f"{i}.claim", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+                        except FileExistsError:
+                            break
+                        chosen = i
+                        break
+            if chosen is None:
+                time.sleep(0.005)
+                continue
         task = tasks[chosen]
         try:
             d = _kernel(task["kernel"])
