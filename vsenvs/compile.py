@@ -5,7 +5,7 @@ see :mod:`vsenvs`); later processes load them from the cache in about a second. 
 
 * by default, every environment of ``--envs`` (default: all) is run with each robot it accepts, with projected and
   with detected (``measurement="image"``) features and ``obs_mode="rgb+features"``, plus the batched vector
-  environment, for a few steps: everything any configuration calls is compiled (``make install`` runs this);
+  environment, for a few steps, so that what these configurations call is compiled (``make install`` runs this);
 * ``--kernels`` compiles only the kernel selection of each environment's default configuration (the kernels its
   ``gym.make``, first ``reset`` and first ``step`` call, with the argument types they are called with, listed in
   ``vsenvs/kernels.json``), in parallel over ``--workers`` processes. Making an environment whose selection is not
