@@ -32,6 +32,7 @@ from vsenvs.compile import (
     compile_workers,
     kernel_selection,
     main,
+    warm_up,
 )
 
 ROOT = Path(vsenvs.__file__).resolve().parent.parent
@@ -109,6 +110,10 @@ def test_compile_workers_reads_the_variable(monkeypatch):
     assert compile_workers() == 3
     monkeypatch.setenv("VSENVS_COMPILE_WORKERS", "0")
     assert compile_workers() == 1
+    monkeypatch.delenv("VSENVS_COMPILE_WORKERS")
+    assert warm_up("vsenvs/PointDepth-v0") is None  # off unless asked for (measured slower on shared cores)
+    monkeypatch.setenv("VSENVS_COMPILE_WORKERS", "1")
+    assert warm_up("vsenvs/PointDepth-v0") is None
     monkeypatch.setenv("VSENVS_COMPILE_WORKERS", "many")
     with pytest.raises(ValueError, match="VSENVS_COMPILE_WORKERS must be an integer, got 'many'"):
         compile_workers()

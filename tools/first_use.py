@@ -57,7 +57,8 @@ def _run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
 
 def _clean_env(**extra: str) -> dict[str, str]:
     """The environment of a pip user: nothing of this checkout on the path, no kernel cache set."""
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR", "VIRTUAL_ENV")}
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR", "VIRTUAL_ENV", "VSENVS_COMPILE_WORKERS")}
     env.update(extra)
     return env
 
@@ -104,23 +105,24 @@ def import_numpy(python: Path, cwd: Path, repeats: int = 5) -> float:
 
 def table(report: dict) -> str:
     """The Markdown table of a report (seconds)."""
-    serial = any("serial" in row for row in report["envs"].values() if "error" not in row)
+    parallel = report.get("parallel")
     lines = ["| environment | import vsenvs | gym.make | first reset | first step | import + make + reset + step "
              "| CPU time (all processes) | the same, kernels cached |"
-             + (" the same, compiled on first call (VSENVS_COMPILE_WORKERS=0) |" if serial else ""),
-             "|---|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if serial else "")]
+             + (f" the same with VSENVS_COMPILE_WORKERS={parallel}: total / CPU |" if parallel else ""),
+             "|---|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if parallel else "")]
 
     def total(row: dict) -> float:
         return row["import"] + row["make"] + row["reset"] + row["step"]
 
     for env_id, row in report["envs"].items():
         if "error" in row:
-            lines.append(f"| `{env_id}` | fails: `{row['error']}` |" + " |" * (7 if serial else 6))
+            lines.append(f"| `{env_id}` | fails: `{row['error']}` |" + " |" * (7 if parallel else 6))
             continue
         first = row["first"]
         lines.append(f"| `{env_id}` | {first['import']:.1f} | {first['make']:.1f} | {first['reset']:.1f} "
                      f"| {first['step']:.1f} | **{total(first):.1f}** | {first['cpu']:.1f} "
-                     f"| {total(row['cached']):.1f} |" + (f" {total(row['serial']):.1f} |" if "serial" in row else ""))
+                     f"| {total(row['cached']):.1f} |"
+                     + (f" {total(row['parallel']):.1f} / {row['parallel']['cpu']:.1f} |" if parallel else ""))
     ref = report["references"]
     lines += ["", "| reference (same run) | seconds |", "|---|---:|",
               f"| `python -c \"import numpy\"` (median of 5 processes), before / after the environments | "
@@ -135,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--envs", nargs="*", default=None, metavar="ID", help="environment ids (default: all)")
     parser.add_argument("--json", default=None, help="also write the measurements to this JSON file")
     parser.add_argument("--keep", action="store_true", help="keep the temporary folder (its path is printed)")
-    parser.add_argument("--serial", action="store_true",
-                        help="also time each first use without the parallel warm-up (VSENVS_COMPILE_WORKERS=0)")
+    parser.add_argument("--parallel", type=int, default=None, metavar="N",
+                        help="also time each first use with the parallel warm-up in N processes "
+                             "(VSENVS_COMPILE_WORKERS=N), in a fresh cache")
     ns = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="vsenvs-first-use-"))
     if work.resolve().is_relative_to(ROOT):
@@ -150,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             raise SystemExit(f"--envs: unknown ids {unknown}; registered: {', '.join(out)}")
         report: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "install": install_seconds,
-                        "cpu_count": os.cpu_count(), "load_average_start": os.getloadavg()[0], "envs": {}}
+                        "cpu_count": os.cpu_count(), "load_average_start": os.getloadavg()[0],
+                        "parallel": ns.parallel, "envs": {}}
         report["references"] = {"import numpy": import_numpy(python, work)}
         for env_id in env_ids:
             cache = work / "cache" / env_id.replace("/", "_")
@@ -162,9 +166,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             cached = probe(python, env_id, cache, work)
             report["envs"][env_id] = {"first": first, "cached": cached}
-            if ns.serial:
-                report["envs"][env_id]["serial"] = probe(python, env_id, work / "cache" / f"{env_id}-serial".replace(
-                    "/", "_"), work, workers="0")
+            if ns.parallel:
+                report["envs"][env_id]["parallel"] = probe(
+                    python, env_id, work / "cache" / f"{env_id}-parallel".replace("/", "_"), work,
+                    workers=str(ns.parallel))
             print(f"{env_id:<32} first {first['process']:6.1f} s, cached {cached['process']:5.1f} s",
                   file=sys.stderr, flush=True)
         report["references"]["Pendulum-v1"] = probe(python, "Pendulum-v1", work / "cache" / "pendulum", work)
@@ -177,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(work, ignore_errors=True)
     if ns.json:
         Path(ns.json).write_text(json.dumps(report, indent=2) + "\n")
-    command = "python tools/first_use.py" + (" --serial" if ns.serial else "")
+    command = "python tools/first_use.py" + (f" --parallel {ns.parallel}" if ns.parallel else "")
     print(f"Measured {report['date']} on {report['cpu_count']} cores (1-minute load average "
           f"{report['load_average_start']:.1f} at the start, {report['load_average_end']:.1f} at the end): "
           f"`{command}`\n")

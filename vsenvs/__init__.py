@@ -7,9 +7,9 @@ writable. When it is not (a read-only installation) and ``NUMBA_CACHE_DIR`` is u
 ``NUMBA_CACHE_DIR`` to :data:`USER_CACHE_DIR` (``$XDG_CACHE_HOME/vsenvs/numba``, by default
 ``~/.cache/vsenvs/numba``), or to ``<temp dir>/vsenvs-numba-<uid>`` when that cannot be written either, before any
 kernel is compiled. ``vsenvs compile`` (or ``python -m vsenvs.compile``) compiles and caches every kernel once
-(``make install`` runs it). Without it, making an environment whose kernels are not cached compiles those its first
-reset and step call in parallel processes first (:func:`vsenvs.compile.warm_up`; ``VSENVS_COMPILE_WORKERS=0``
-turns that off); ``docs/first-use.md`` gives the times.
+(``make install`` runs it); with ``VSENVS_COMPILE_WORKERS=N`` (N >= 2), making an environment whose kernels are not
+cached compiles those its first reset and step call in N processes first (:func:`vsenvs.compile.warm_up`).
+``docs/first-use.md`` gives the times.
 """
 
 from __future__ import annotations

@@ -8,9 +8,10 @@ see :mod:`vsenvs`); later processes load them from the cache in about a second. 
   environment, for a few steps, so that what these configurations call is compiled (``make install`` runs this);
 * ``--kernels`` compiles only the kernel selection of each environment's default configuration (the kernels its
   ``gym.make``, first ``reset`` and first ``step`` call, with the argument types they are called with, listed in
-  ``vsenvs/kernels.json``), in parallel over ``--workers`` processes. Making an environment whose selection is not
-  in the cache does the same by itself (:func:`warm_up`), so a first ``reset`` + ``step`` waits for that parallel
-  compilation instead of compiling the kernels one after the other as they are first called.
+  ``vsenvs/kernels.json``), in parallel over ``--workers`` processes. With ``VSENVS_COMPILE_WORKERS=N`` (N >= 2)
+  set, making an environment whose selection is not in the cache does the same by itself (:func:`warm_up`), so
+  that its first ``reset`` + ``step`` wait for that parallel compilation instead of compiling the kernels one after
+  the other as they are first called (off by default: see :func:`warm_up`).
 
 The selection is recorded by ``--record`` (run it after changing a kernel or what an environment calls; a test
 checks that it covers every kernel of each environment's first reset and step).
@@ -44,7 +45,7 @@ __all__ = ["compile_kernels", "compile_selection", "warm_up", "kernel_selection"
 
 #: The per-environment kernel selection (written by ``vsenvs compile --record``).
 KERNELS_FILE: Path = Path(__file__).with_name("kernels.json")
-#: Environment variable: the number of processes a warm-up compiles in (``1``: only the calling process).
+#: Environment variable: the number of processes an environment's warm-up compiles in (unset, 0 or 1: no warm-up).
 WORKERS_VARIABLE = "VSENVS_COMPILE_WORKERS"
 _MIN_PARALLEL = 4  # fewer missing kernels than this are compiled by the calling process alone
 _TIMEOUT = 900.0  # s: a warm-up gives up waiting after this (the kernels left compile on first call)
@@ -272,8 +273,8 @@ def kernel_selection(env_id: str, path: Path | str = KERNELS_FILE) -> list[dict]
 
 # ===================================================================== parallel compilation
 def compile_workers() -> int:
-    """How many processes a warm-up compiles in: ``$VSENVS_COMPILE_WORKERS`` (``0`` or ``1``: only the calling
-    process), else the cores this process may use, at most 4."""
+    """How many processes ``vsenvs compile --kernels`` compiles in: ``$VSENVS_COMPILE_WORKERS`` (``0`` or ``1``:
+    only the calling process), else the cores this process may use, at most 4."""
     value = os.environ.get(WORKERS_VARIABLE, "")
     if value.strip():
         try:
@@ -430,9 +431,18 @@ def compile_selection(rows: Sequence[dict], workers: int | None = None) -> dict[
 
 def warm_up(env_id: str, workers: int | None = None) -> dict[str, int] | None:
     """Compile the kernel selection of ``env_id`` that the cache lacks, in parallel (:func:`compile_selection`),
-    once per process and id. The environments call it when made with their default robot; ``None`` when this
-    process did it before or ``$VSENVS_COMPILE_WORKERS`` is ``0``."""
-    if env_id in _warmed or os.environ.get(WORKERS_VARIABLE, "").strip() == "0":
+    once per process and id. The environments call it when made with their default robot; it runs only when
+    ``workers`` (default ``$VSENVS_COMPILE_WORKERS``) is 2 or more, and returns ``None`` otherwise or when this
+    process did it before.
+
+    It is off by default because it was measured slower here: on 2 cores shared with other work, the first use of
+    IBVSReach-v0 took 21 s with 2 processes against 18.5 s without (medians of 3, same run), the helper compiling
+    numba's own helpers a second time (16.8 s of CPU against 13.8 s) with no idle core to gain on.
+    """
+    if workers is None:
+        value = os.environ.get(WORKERS_VARIABLE, "").strip()
+        workers = compile_workers() if value else 0
+    if env_id in _warmed or workers < 2:
         return None
     _warmed.add(env_id)
     return compile_selection(kernel_selection(env_id), workers)

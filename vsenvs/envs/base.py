@@ -240,9 +240,9 @@ class SimulationLifecycle:
     _closed: bool
 
     def _warm_up_kernels(self, robot: str) -> None:
-        """Before anything is compiled: when ``robot`` is the default one, compile the kernels the default
-        configuration's first reset and step call that the cache lacks, in parallel (:func:`vsenvs.compile.warm_up`;
-        once per process and id; nothing when they are cached)."""
+        """Before the robot is built: with ``VSENVS_COMPILE_WORKERS`` >= 2 and the default ``robot``, compile the
+        kernels the default configuration's first reset and step call that the cache lacks, in parallel
+        (:func:`vsenvs.compile.warm_up`; once per process and id; nothing when they are cached)."""
         try:
             spec = spec_of_class(type(self))
         except ValueError:
