@@ -51,6 +51,7 @@ nav:
   - Baselines: baselines.md
   - Suite benchmark: benchmark.md
   - Input policy: input-policy.md
+  - First use: first-use.md
   - Contributing: contributing.md
   - API:
       - api/index.md
