@@ -56,6 +56,7 @@ nav:
   - Reliability: reliability.md
   - Input policy: input-policy.md
   - Renderers: renderer.md
+  - First use: first-use.md
   - Contributing: contributing.md
   - API:
       - api/index.md

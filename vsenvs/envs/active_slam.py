@@ -333,6 +333,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             self.reward_term_names = (*type(self).reward_term_names, "success")
             self._time_limit = time_limit(self)
 
+        self._warm_up_kernels(self.robot_name)
         self.sim = Simulation(renderer=renderer)
         self.robot = DiffDriveRobot(self.sim, odometry_noise=self.odometry_noise)
         eMc = self.robot.eMc
