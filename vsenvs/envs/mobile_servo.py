@@ -101,7 +101,9 @@ class MobileServoEnv(VisualServoEnv):
     log-uniform in [1/2, 1/1.25] U [1.25, 2]. ``reset(options=...)`` accepts ``"base_pose"`` ((3,) x, y, theta
     in the world, m and rad), ``"target"`` ((2,) the post's position on the floor, m) and ``"initial_depth"``
     (Z-hat(0), m). A start from which the marker is not measured in the image is refused: with the default camera,
-    a post behind the camera or inside the base's bumper among them.
+    a post behind the camera or inside the base's bumper among them. A ``camera`` that sees the marker 20 px
+    inside its image from no start of a 41 x 41 grid over (D, beta) is refused at ``gym.make``, and one from
+    which 1000 drawn starts see none at ``reset`` (the first 100 draws are v0's).
 
     With the point features, ``L_s cVe eJe`` is invertible over this whole distribution: the non-holonomic base
     reaches every goal without a manoeuvre, and ``mobile-ibvs`` with the true depth succeeds from every start
@@ -159,6 +161,11 @@ class MobileServoEnv(VisualServoEnv):
     #: starting distance (m) and bearing (rad) ranges of the camera relative to the post.
     start_distance: ClassVar[tuple[float, float]] = (0.6, 3.0)
     start_bearing: ClassVar[float] = math.radians(35.0)
+    #: pixels inside the image's border the marker must be at the start (a drawn start is redrawn until it is).
+    start_margin: ClassVar[float] = 20.0
+    #: draws of a start before the camera is refused (the first 100 are those of v0; every start the default
+    #: camera gets is among them).
+    start_tries: ClassVar[int] = 1000
 
     def __init__(self, robot: str = "diffdrive", desired_depth: float = 1.0, odometry_noise: float = 0.0,
                  observer_gain: float | None = None, control_mode: str = "kinematic", **kwargs: Any) -> None:
@@ -175,6 +182,7 @@ class MobileServoEnv(VisualServoEnv):
         self._last_step = None
         self.observer = None
         self.desired_point = self._desired_point()
+        self._check_camera_sees_start()
 
     def _make_robot(self) -> DiffDriveRobot:
         return DiffDriveRobot(self.sim, odometry_noise=self._odometry_noise)
@@ -218,11 +226,31 @@ class MobileServoEnv(VisualServoEnv):
     def _marker_world(self) -> np.ndarray:
         return np.array([[self._target[0], self._target[1], self.marker_height]])
 
+    def _check_camera_sees_start(self) -> None:
+        """Refuse a camera that sees the marker ``start_margin`` px inside its image from no start of a 41 x 41 grid
+        over the start distribution (distance x bearing; the heading and the post's position do not change the
+        view): its starts could not be drawn. ValueError naming ``camera``."""
+        cam = self.camera
+        D, beta = (a.reshape(-1) for a in np.meshgrid(np.linspace(*self.start_distance, 41),
+                                                        np.linspace(-self.start_bearing, self.start_bearing, 41)))
+        wMc = self.robot.camera_pose_at((-CAMERA_FORWARD, 0.0, 0.0))  # the camera at the origin, heading 0
+        # the post seen from the camera at (-D cos beta, -D sin beta): shift the marker instead of the camera
+        wP = np.stack([D * np.cos(beta), D * np.sin(beta), np.full_like(D, self.marker_height)], axis=1)
+        cP = (wP - wMc[:3, 3]) @ wMc[:3, :3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = np.stack([cam.fx * cP[:, 0] / cP[:, 2] + cam.cx, cam.fy * cP[:, 1] / cP[:, 2] + cam.cy], axis=1)
+        if not np.any((cP[:, 2] > 0.0) & cam.in_image(uv, margin=self.start_margin)):
+            raise ValueError(f"camera must see the marker {self.start_margin:g} px inside its image from some start "
+                             f"(distance {self.start_distance[0]:g}-{self.start_distance[1]:g} m, bearing within "
+                             f"+-{math.degrees(self.start_bearing):g} deg), got a {cam.width} x {cam.height} px "
+                             f"camera with fx = {cam.fx:g}, fy = {cam.fy:g}, cx = {cam.cx:g}, cy = {cam.cy:g} px, "
+                             "which sees it from none")
+
     def _draw_base_pose(self) -> np.ndarray:
         """A base pose with the camera at distance D and the post at bearing beta (see the docstring)."""
         rng = self.np_random
         wP = self._marker_world()
-        for _ in range(100):
+        for _ in range(self.start_tries):
             D = rng.uniform(*self.start_distance)
             beta = rng.uniform(-self.start_bearing, self.start_bearing)
             theta = rng.uniform(-math.pi, math.pi)
@@ -230,10 +258,13 @@ class MobileServoEnv(VisualServoEnv):
             cy = self._target[1] - D * math.sin(theta + beta)
             pose = np.array([cx - CAMERA_FORWARD * math.cos(theta), cy - CAMERA_FORWARD * math.sin(theta), theta])
             _, _, _, visible, _ = measure_world_points(self.camera, wP, self.robot.camera_pose_at(pose), 0.0, rng,
-                                                       20.0)
+                                                       self.start_margin)
             if visible:
                 return pose
-        raise RuntimeError("could not draw a starting pose with the marker in view in 100 tries")
+        raise ValueError(f"camera sees the marker {self.start_margin:g} px inside its image from none of "
+                         f"{self.start_tries} starts drawn: a {self.camera.width} x {self.camera.height} px camera "
+                         f"with fx = {self.camera.fx:g}, fy = {self.camera.fy:g} px sees too little of the start "
+                         "distribution (a wider field of view is needed)")
 
     def _spawn(self, options: dict[str, Any]) -> None:
         t = self._target
@@ -293,8 +324,13 @@ class MobileServoEnv(VisualServoEnv):
         self._last_base = step.applied
         meas = self._measure()
         if meas.visible:
-            # the observer is given the camera twist of the odometry (the true one without slip)
-            self._update_observer(meas, self._J @ step.odometry)
+            # the observer is given the camera twist of the odometry (the true one without slip); an update that
+            # diverges ends the episode as a loss, the last finite estimate kept (VisualServoEnv._advance)
+            try:
+                self._update_observer(meas, self._J @ step.odometry)
+            except FloatingPointError:
+                self._observer_diverged = True
+                meas.visible = False
         return step.camera_twist, meas
 
     def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
@@ -310,8 +346,8 @@ class MobileServoEnv(VisualServoEnv):
         Z = float(self._cP[0, 2])
         if "initial_depth" in self._options:
             Z0 = float(as_array("options['initial_depth']", self._options["initial_depth"], ()))
-            if not Z0 > 0.0:
-                raise ValueError(f"options['initial_depth'] must be > 0 (m), got {Z0}")
+            if not (Z0 > 0.0 and math.isfinite(1.0 / Z0)):  # a subnormal depth: the inverse depth overflows
+                raise ValueError(f"options['initial_depth'] must be > 0 (m) with a finite inverse depth 1/Z, got {Z0}")
             chi0 = np.array([1.0 / Z0])
         else:
             chi0 = (1.0 / Z) * observers.draw_initial_factor(self.np_random, 1)
