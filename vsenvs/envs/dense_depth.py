@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import Any, ClassVar
 
@@ -166,6 +167,9 @@ class DenseDepthEnv(VisualServoEnv):
         if "initial_depth" in options:
             self._initial_depth = check_positive("options['initial_depth']",
                                                  as_array("options['initial_depth']", options["initial_depth"], ()))
+            if not math.isfinite(1.0 / self._initial_depth):  # a subnormal depth: the inverse depth overflows
+                raise ValueError(f"options['initial_depth'] must be > 0 with a finite inverse depth 1/Z (m^-1), got "
+                                 f"{self._initial_depth!r}")
         else:
             self._initial_depth = None
 
