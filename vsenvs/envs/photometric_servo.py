@@ -243,7 +243,8 @@ class PhotometricServoEnv(VisualServoEnv):
                 raise ValueError(f"camera sees the plane over 95 % of the image from none of 1000 initial poses drawn "
                                  f"around the desired pose (initial_displacement = {self.initial_displacement}): a "
                                  f"{fc.width} x {fc.height} px feature image with fx = {fc.fx:g}, fy = {fc.fy:g} px "
-                                 "covers too wide a field of view for the plane (a narrower one is needed)")
+                                 "(and, on the Panda, a reachable desired pose): a narrower field of view, or a "
+                                 "smaller initial_displacement, is needed")
         if "illumination" in options:
             ab = as_array("options['illumination']", options["illumination"], (2,))
             if ab[0] <= 0.0:
