@@ -40,7 +40,7 @@ from agents.envs import check_env_kwargs, env_slug
 from agents.policies import algo_class, load_model, load_vecnormalize, parse_policy_spec, vecnormalize_path
 from agents.residual import DEFAULT_SCALE, check_gate, check_penalty, parse_algo_spec
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
-from vsenvs._checks import check_int
+from vsenvs._checks import check_choice, check_int
 from vsenvs.registry import env_spec
 
 __all__ = [
@@ -104,7 +104,9 @@ class TrainArgs:
     baselines: list[str] | None = None
     """Baseline specs the report compares with (none: baselines.default_baselines(env) plus random)."""
     vec_env: str = "dummy"
-    """Vectorised environment: dummy (in-process, fastest for these cheap envs) or subproc."""
+    """Vectorised environment: dummy (SB3's DummyVecEnv, in-process), subproc (SubprocVecEnv) or batched (the
+    compiled batched env vsenvs.make_vec through vsenvs.vector.to_sb3, for the ids of vsenvs.vector.SUPPORTED_ENV_IDS
+    with robot=free: the fastest)."""
     device: str = "cpu"
     """Torch device."""
     torch_threads: int = 1
@@ -468,12 +470,62 @@ def _make_env(config: TrainConfig) -> Any:
     return env
 
 
-def _make_venv(config: TrainConfig, vec_env: str) -> Any:
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+#: The values of ``--vec-env``.
+VEC_ENVS = ("dummy", "subproc", "batched")
 
-    if vec_env not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+
+def _batched_kwargs(config: TrainConfig, robot: str) -> dict[str, Any]:
+    """The arguments of ``vsenvs.make_vec`` for a ``--vec-env batched`` run: the env kwargs, with the robot the
+    single environment of the run (and its evaluation) uses, so that a robot the batched env cannot step raises."""
+    return {**dict(config.env_kwargs), "robot": robot}
+
+
+def _robot(config: TrainConfig) -> str:
+    """The ``robot`` of the run's single environment: its env kwarg, or the default of the env's constructor."""
+    if "robot" in config.env_kwargs:
+        return config.env_kwargs["robot"]
+    from agents.envs import env_class
+
+    for cls in env_class(config.env).__mro__:
+        init = cls.__dict__.get("__init__")
+        if init is not None and "robot" in inspect.signature(init).parameters:
+            return inspect.signature(init).parameters["robot"].default
+    raise ValueError(f"env {config.env} takes no robot argument")
+
+
+def check_batched(config: TrainConfig, robot: str) -> None:
+    """Raise ValueError unless ``--vec-env batched`` can train ``config``: an id of
+    :data:`vsenvs.vector.SUPPORTED_ENV_IDS`, no residual, and env kwargs the batched environment takes (``robot`` the
+    robot of the run's single environment, ``robot=free``). Builds one copy to check them; writes nothing."""
+    from vsenvs.vector import SUPPORTED_ENV_IDS, make_vec
+
+    if config.env not in SUPPORTED_ENV_IDS:
+        raise ValueError(f"vec_env 'batched' supports the envs {', '.join(SUPPORTED_ENV_IDS)}; got env "
+                         f"{config.env!r} (use --vec-env dummy)")
+    if config.residual is not None:
+        raise ValueError(f"vec_env 'batched' trains plain policies; got algo {config.algo_spec!r} (a residual wraps "
+                         "each single environment: use --vec-env dummy)")
+    try:
+        make_vec(config.env, 1, autoreset_mode="same_step", **_batched_kwargs(config, robot)).close()
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"vec_env 'batched' cannot make {config.env} with env_kwargs "
+                         f"{_batched_kwargs(config, robot)}: {exc}") from exc
+
+
+def _make_venv(config: TrainConfig, vec_env: str, robot: str | None = None) -> Any:
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {', '.join(map(repr, VEC_ENVS))}; got {vec_env!r}")
+    if vec_env == "batched":
+        from vsenvs.vector import make_vec, to_sb3
+
+        # VecMonitor: the episode returns and lengths that make_vec_env's Monitor gives the other vec envs.
+        venv = VecMonitor(to_sb3(make_vec(config.env, config.n_envs, autoreset_mode="same_step",
+                                          **_batched_kwargs(config, robot or "free"))))
+        venv.seed(config.seed)  # copy i starts from seed + i, as make_vec_env seeds env i
+        return venv
     cls = DummyVecEnv if vec_env == "dummy" else SubprocVecEnv
     if config.residual is None:
         return make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, env_kwargs=dict(config.env_kwargs),
@@ -565,8 +617,7 @@ def plan_run(args: TrainArgs, command: str | None = None, check_folder: bool = T
     Raises:
         ValueError: the first problem found, naming the argument.
     """
-    if args.vec_env not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {args.vec_env!r}")
+    check_choice("vec_env", args.vec_env, VEC_ENVS)
     for name in ("checkpoint_freq", "torch_threads"):
         check_int(name, getattr(args, name), minimum=1)
     check_int("eval_episodes", args.eval_episodes, minimum=0)
@@ -575,6 +626,8 @@ def plan_run(args: TrainArgs, command: str | None = None, check_folder: bool = T
     eval_specs = _eval_specs(args) if args.eval_episodes > 0 else []
     probe = _make_env(config)  # a bad env kwarg value (or a residual baseline that does not fit) raises here
     try:
+        if args.vec_env == "batched":
+            check_batched(config, _robot(config))
         if eval_specs:
             from agents.evaluate import prepare_policies
 
@@ -606,7 +659,7 @@ def _build(plan: RunPlan) -> tuple[Any, Any]:
     algo_cls = algo_class(config.algo)
     torch.set_num_threads(int(args.torch_threads))
     set_random_seed(config.seed)
-    venv = _make_venv(config, args.vec_env)
+    venv = _make_venv(config, args.vec_env, robot=_robot(config))
     tb_dir = str(plan.run_dir / "tb") if args.tensorboard else None
     try:
         if ckpt is not None:

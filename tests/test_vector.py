@@ -120,3 +120,109 @@ def test_reward_terms_success_and_layout_come_from_the_single_env() -> None:
 
     with pytest.raises(TypeError, match="override _reward_terms"):
         Renamed(robot="free")
+
+
+def test_autoreset_mode_takes_gymnasium_values_and_names_the_accepted_ones() -> None:
+    AM = gym.vector.AutoresetMode
+    for given, mode in (("same_step", AM.SAME_STEP), (AM.SAME_STEP, AM.SAME_STEP), (AM.NEXT_STEP, AM.NEXT_STEP)):
+        venv = make_vec("vsenvs/PointDepth-v0", num_envs=2, autoreset_mode=given)
+        assert venv.autoreset_mode is mode and venv.metadata["autoreset_mode"] is mode
+        venv.close()
+    for bad in ("SameStep", AM.DISABLED, 1):
+        with pytest.raises(ValueError, match=r"autoreset_mode must be one of 'next_step', 'same_step', "
+                                             r"<AutoresetMode.NEXT_STEP.*SAME_STEP.*; got"):
+            make_vec("vsenvs/PointDepth-v0", num_envs=2, autoreset_mode=bad)
+
+
+def _assert_steps_equal(a: gym.vector.VectorEnv, b: gym.vector.VectorEnv, n: int, steps: int) -> int:
+    oa, _ = a.reset(seed=5)
+    ob, _ = b.reset(seed=5)
+    np.testing.assert_array_equal(oa, ob)
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(steps):
+        act = rng.uniform(-1, 1, size=(n, 6)).astype(np.float32)
+        ra, rb = a.step(act), b.step(act)
+        for x, y in zip(ra[:4], rb[:4]):
+            np.testing.assert_array_equal(x, y)
+        for key in ("estimation_error", "sigma_min", "is_success", "visible", "time", "task_error"):
+            np.testing.assert_array_equal(ra[4][key], rb[4][key], err_msg=key)
+        ends += int(np.sum(ra[2] | ra[3]))
+    return ends
+
+
+@pytest.mark.parametrize("env_id", ["vsenvs/PointDepth-v0", "vsenvs/IBVSReach-v0"])
+def test_vector_entry_point_is_make_vec(env_id: str) -> None:
+    """gym.make_vec's vector_entry_point mode builds the batched env, equal to vsenvs.make_vec step for step (a
+    short time limit makes the comparison go through autoresets)."""
+    n = 4
+    AM = gym.vector.AutoresetMode
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", robot="free", pixel_noise=0.5,
+                        autoreset_mode=AM.SAME_STEP, max_episode_steps=20)
+    assert type(venv).__name__ == "BatchedPointDepthEnv" and venv.max_episode_steps == 20
+    assert venv.spec.id == env_id and venv.spec.kwargs["vectorization_mode"] == "vector_entry_point"
+    ours = make_vec(env_id, num_envs=n, pixel_noise=0.5, autoreset_mode="same_step", max_episode_steps=20)
+    assert _assert_steps_equal(venv, ours, n, 45) >= 2 * n
+    venv.close()
+    ours.close()
+    # The single env's default robot is the arm: not silently replaced by the free camera.
+    with pytest.raises(ValueError, match="robot='free'"):
+        gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+
+
+def test_registration_follows_the_registry_and_other_modes_still_work() -> None:
+    from vsenvs.registry import ENVS
+
+    for spec in ENVS:
+        assert (gym.spec(spec.id).vector_entry_point is not None) == spec.vector, spec.id
+    assert not gym.spec("vsenvs/PointDepth-v1").vector_entry_point
+    for env_id in ("vsenvs/PointDepth-v0", "vsenvs/PointDepth-v1"):
+        sync = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync", robot="free")
+        asyn = gym.make_vec(env_id, num_envs=2, vectorization_mode="async", robot="free")
+        assert isinstance(sync, gym.vector.SyncVectorEnv) and isinstance(asyn, gym.vector.AsyncVectorEnv)
+        try:
+            assert _assert_steps_equal(sync, asyn, 2, 5) == 0
+        finally:
+            sync.close()
+            asyn.close()
+    with pytest.raises(gym.error.Error, match="vector entry point"):
+        gym.make_vec("vsenvs/PointDepth-v1", num_envs=2, vectorization_mode="vector_entry_point")
+
+
+@pytest.mark.parametrize("env_id, kwargs", [("vsenvs/PointDepth-v0", {"pixel_noise": 0.5}),
+                                            ("vsenvs/IBVSReach-v0", {})])
+def test_sb3_adapter_equals_dummy_vec_env(env_id: str, kwargs: dict) -> None:
+    """to_sb3 has SB3's autoreset semantics: the same observations (the reset observation in place), float32
+    rewards, dones, TimeLimit.truncated and terminal observations as DummyVecEnv over the single environments, for
+    the same seed (env i from seed + i, then unseeded resets) and actions."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    n, limit = 4, 25
+    ours = to_sb3(make_vec(env_id, num_envs=n, autoreset_mode="same_step", max_episode_steps=limit, **kwargs))
+    dummy = DummyVecEnv([lambda: gym.make(env_id, robot="free", max_episode_steps=limit, **kwargs)] * n)
+    ours.seed(3)
+    dummy.seed(3)
+    np.testing.assert_array_equal(ours.reset(), dummy.reset())
+    rng = np.random.default_rng(2)
+    ends = truncations = 0
+    for _ in range(3 * limit):
+        act = rng.uniform(-1, 1, size=(n, 6)).astype(np.float32)
+        act[:, 3:] *= 0.2
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step(act), dummy.step(act)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1.dtype == r2.dtype == np.float32
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+            assert ("terminal_observation" in a) == ("terminal_observation" in b)
+            if "terminal_observation" in b:
+                np.testing.assert_array_equal(a["terminal_observation"], b["terminal_observation"])
+            for key in ("estimation_error", "sigma_min", "is_success", "visible", "time", "task_error"):
+                assert a[key] == b[key], key
+            assert a["reward_terms"] == b["reward_terms"]
+            truncations += a["TimeLimit.truncated"]
+        ends += int(d1.sum())
+    assert ends >= 2 * n and truncations > 0  # through time limits, with reset observations returned in place
+    ours.close()
+    dummy.close()

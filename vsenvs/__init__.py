@@ -60,10 +60,32 @@ from vsenvs.registry import ENVS  # noqa: E402
 #: All registered environment ids, in the order of :data:`vsenvs.registry.ENVS`.
 ENV_IDS: tuple[str, ...] = tuple(spec.id for spec in ENVS)
 
+
+
+class _VectorEntryPoint:
+    """The Gymnasium ``vector_entry_point`` of an id that :func:`make_vec` supports (``EnvSpec.vector``):
+    ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point", robot="free", ...)`` calls
+    :func:`vsenvs.vector.make_vec` (imported on first use). ``robot`` must be given: the single environment's default
+    (the Panda arm) is not the batched environment's free camera, so it is not silently replaced."""
+
+    def __init__(self, env_id: str) -> None:
+        self.env_id = env_id
+
+    def __call__(self, num_envs: int, robot: str | None = None, **kwargs):
+        if robot is None:
+            raise ValueError(f"robot: the vector entry point of {self.env_id} is the batched free camera; pass "
+                             "robot='free', or vectorization_mode='sync' / 'async' for the other robots; got no robot")
+        return make_vec(self.env_id, num_envs, robot=robot, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"vsenvs.make_vec({self.env_id!r}, ...)"
+
+
 for _spec in ENVS:
     if _spec.id not in gym.registry:
         gym.register(id=_spec.id, entry_point=_spec.entry_point, max_episode_steps=_spec.max_episode_steps,
-                     kwargs=dict(_spec.kwargs))
+                     kwargs=dict(_spec.kwargs),
+                     vector_entry_point=_VectorEntryPoint(_spec.id) if _spec.vector else None)
 
 
 def make_vec(env_id: str, num_envs: int, **kwargs):

@@ -160,23 +160,27 @@ def _copy_errors(cP: np.ndarray, chi_hat: np.ndarray, s: np.ndarray, twist: np.n
     return err, sigma, task, z_hat
 
 
-def make_vec(env_id: str, num_envs: int, robot: str = "free", autoreset_mode: str = "next_step",
-             **kwargs: Any) -> BatchedPointDepthEnv:
+def make_vec(env_id: str, num_envs: int, robot: str = "free", autoreset_mode: str | AutoresetMode = "next_step",
+             max_episode_steps: int | None = None, **kwargs: Any) -> BatchedPointDepthEnv:
     """A batched vector environment of ``num_envs`` copies of ``env_id`` with the free-flying camera.
+
+    Also registered as the Gymnasium ``vector_entry_point`` of every id in :data:`SUPPORTED_ENV_IDS`:
+    ``gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point", robot="free", ...)`` returns it.
 
     Args:
         env_id: one of :data:`SUPPORTED_ENV_IDS`.
         num_envs: number of copies (>= 1).
         robot: must be "free" (the batched integration is that of the free camera).
-        autoreset_mode: "next_step" (gymnasium's default) or "same_step".
+        autoreset_mode: "next_step" (gymnasium's default) or "same_step", or gymnasium's
+            ``AutoresetMode.NEXT_STEP`` / ``AutoresetMode.SAME_STEP``.
+        max_episode_steps: the time limit in steps (None: the registered one, as ``gym.make``).
         **kwargs: the environment's arguments, validated by the environment itself.
     """
     check_choice("env_id", env_id, SUPPORTED_ENV_IDS)
     check_choice("robot", robot, ("free",))
-    mode = check_choice("autoreset_mode", autoreset_mode, ("next_step", "same_step"))
-    return BatchedPointDepthEnv(check_int("num_envs", num_envs, minimum=1), _MODES[mode], env_id=env_id, **kwargs)
-
-
+    mode = check_choice("autoreset_mode", autoreset_mode, (*_MODES, *_MODES.values()))
+    return BatchedPointDepthEnv(check_int("num_envs", num_envs, minimum=1), _MODES.get(mode, mode), env_id=env_id,
+                                max_episode_steps=max_episode_steps, **kwargs)
 
 
 class BatchedPointDepthEnv(VectorEnv):
@@ -184,7 +188,7 @@ class BatchedPointDepthEnv(VectorEnv):
     stepped together (see the module docstring)."""
 
     def __init__(self, num_envs: int, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
-                 env_id: str = "vsenvs/PointDepth-v0", **kwargs: Any) -> None:
+                 env_id: str = "vsenvs/PointDepth-v0", max_episode_steps: int | None = None, **kwargs: Any) -> None:
         for key, allowed in (("obs_mode", ("features", "rgb")), ("measurement", ("projection",)),
                              ("observer", ("active-sfm",))):
             if key in kwargs:
@@ -213,7 +217,8 @@ class BatchedPointDepthEnv(VectorEnv):
         self.single_action_space = proto.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.max_episode_steps = gym.spec(env_id).max_episode_steps
+        self.max_episode_steps = (gym.spec(env_id).max_episode_steps if max_episode_steps is None
+                                  else check_int("max_episode_steps", max_episode_steps, minimum=1))
         self.n_points = proto.n_points
         self.camera = proto.camera
         self.dt = proto.dt
@@ -414,26 +419,44 @@ class BatchedPointDepthEnv(VectorEnv):
             sim.close()
 
 
-def to_sb3(venv: BatchedPointDepthEnv):
-    """A stable-baselines3 ``VecEnv`` over a batched environment (made with ``autoreset_mode="same_step"``).
+def _copy_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
+    """Copy ``i``'s info dict, as the single environment returns it, from the merged arrays of ``infos``."""
+    info: dict[str, Any] = {key: infos[key][i].item() for key in _INFO_KEYS}
+    info["reward_terms"] = {k: v[i].item() for k, v in infos["reward_terms"].items() if not k.startswith("_")}
+    return info
 
-    SB3 resets finished copies within the step and expects their last observation in
-    ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``; this adapter provides both.
+
+def to_sb3(venv: BatchedPointDepthEnv):
+    """A stable-baselines3 ``VecEnv`` over a batched environment (made with ``autoreset_mode="same_step"``), with the
+    semantics of SB3's ``DummyVecEnv`` over the single environments.
+
+    A finished copy is reset within the step: its reset observation is returned in place, its last observation is in
+    ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` says whether the time limit (and
+    not a termination) ended it. ``seed(s)`` seeds copy i with ``s + i`` at the next ``reset()`` (then no seed, as
+    ``DummyVecEnv``); the infos carry these keys of the single environment's: ``estimation_error``, ``sigma_min``,
+    ``is_success``, ``visible``, ``time``, ``task_error``, ``reward_terms``, as Python scalars; rewards are float32.
+    Observations, rewards, dones and terminal observations equal those of ``DummyVecEnv`` over
+    ``gym.make(env_id, robot="free")`` for the same seeds and actions bit for bit (tests/test_vector.py).
     """
     from stable_baselines3.common.vec_env import VecEnv
 
     if venv.autoreset_mode != AutoresetMode.SAME_STEP:
-        raise ValueError("to_sb3 needs a batched env made with autoreset_mode='same_step'")
+        raise ValueError("to_sb3 needs a batched env made with autoreset_mode='same_step', got "
+                         f"autoreset_mode={venv.autoreset_mode!r}")
 
     class _Adapter(VecEnv):
         def __init__(self) -> None:
             super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
             self._actions: np.ndarray | None = None
-            self._seed: int | None = None
 
         def reset(self) -> np.ndarray:
-            obs, _ = venv.reset(seed=self._seed)
-            self._seed = None
+            if any(self._options):
+                raise ValueError("options are not supported by the batched environment")
+            seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+            obs, infos = venv.reset(seed=seeds)
+            self.reset_infos = [_copy_info(infos, i) for i in range(venv.num_envs)]
+            self._reset_seeds()
+            self._reset_options()
             return obs
 
         def step_async(self, actions: np.ndarray) -> None:
@@ -442,19 +465,16 @@ def to_sb3(venv: BatchedPointDepthEnv):
         def step_wait(self):
             obs, rewards, terminated, truncated, infos = venv.step(self._actions)
             dones = terminated | truncated
+            final = infos.get("final_info")
             out = []
             for i in range(venv.num_envs):
-                info = {"is_success": bool(infos["is_success"][i]),
-                        "estimation_error": float(infos["estimation_error"][i]),
-                        "TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
+                info = _copy_info(final if dones[i] else infos, i)
+                info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 if dones[i]:
                     info["terminal_observation"] = infos["final_obs"][i]
+                    self.reset_infos[i] = _copy_info(infos, i)
                 out.append(info)
             return obs, rewards.astype(np.float32), dones, out
-
-        def seed(self, seed: int | None = None):
-            self._seed = seed
-            return [None if seed is None else seed + i for i in range(venv.num_envs)]
 
         def close(self) -> None:
             venv.close()

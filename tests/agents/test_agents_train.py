@@ -188,3 +188,43 @@ def test_wheeled_base_trains_and_reports_with_its_baseline(tmp_path, env_id, bas
     results = load_results(run / "report")
     labels = [p["label"] for p in results["policies"]]
     assert labels[0] == "ppo:model.zip" and baseline in labels
+
+
+def test_batched_vec_env_trains_reports_and_is_deterministic(tmp_path):
+    """--vec-env batched: a real PPO run over to_sb3(make_vec(...)) with VecNormalize, the run folder and the report
+    as with DummyVecEnv, the evaluation on the single env's seeds; two runs with one seed give identical models."""
+    import numpy as np
+
+    models = []
+    for name in ("a", "b"):
+        run = tmp_path / name
+        result = train(TrainArgs(timesteps=256, n_envs=4, hyperparams=TINY, eval_episodes=2, baselines=["active-sfm"],
+                                 env_kwargs={"robot": "free"}, vec_env="batched", out=str(run), progress_bar=False,
+                                 checkpoint_freq=128))
+        assert result.model.num_timesteps == 256
+        assert type(result.model.get_env().venv.venv).__name__ == "_Adapter"
+        _check_run_folder(run, steps=256)
+        assert yaml.safe_load((run / "args.yml").read_text())["vec_env"] == "batched"
+        models.append(result.model)
+    for pa, pb in zip(models[0].policy.parameters(), models[1].policy.parameters()):
+        assert np.array_equal(pa.detach().numpy(), pb.detach().numpy())
+    np.testing.assert_array_equal(models[0].get_env().obs_rms.mean, models[1].get_env().obs_rms.mean)
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"env": "vsenvs/SphereRadius-v0"}, "vsenvs/PointDepth-v0, vsenvs/IBVSReach-v0"),
+    ({"env": "vsenvs/PointDepth-v1"}, "supports the envs"),
+    ({"env_kwargs": {}}, "robot must be one of 'free'; got 'panda'"),
+    ({"env_kwargs": {"robot": "free", "obs_mode": "rgb+features"}}, "obs_mode"),
+    ({"env_kwargs": {"robot": "free", "observer": "ekf"}}, "observer"),
+    ({"algo": "ppo+active-sfm"}, "residual"),
+    ({"vec_env": "ray"}, "'dummy', 'subproc', 'batched'"),
+])
+def test_batched_vec_env_refuses_what_it_cannot_train_before_writing(tmp_path, change, needle):
+    runs = tmp_path / "runs"
+    args = TrainArgs(**{**TrainArgs(runs_dir=str(runs), timesteps=128, n_envs=2, hyperparams=TINY, vec_env="batched",
+                                    env_kwargs={"robot": "free"}, progress_bar=False).__dict__, **change})
+    with pytest.raises(ValueError) as err:
+        train(args)
+    assert needle in str(err.value)
+    assert list(tmp_path.iterdir()) == []
