@@ -29,6 +29,12 @@ PhotometricServo, which render their images) is measured with each of ``renderer
 TinyRenderer (``"pybullet"``, the v0 default) keep their names, the others end in `` renderer=<name>``, and the
 ratio of the two renderers' rates is reported per row. The batched ``rgb`` rows run ``make_vec(...,
 obs_mode="rgb", renderer="raycast")`` at each of ``rgb_num_envs`` copies (env-steps per second).
+
+Training throughput: for each of ``train_envs`` (the free camera) and each of ``train_num_envs`` copies, PPO as
+``train.py`` builds it (the hyperparameter file's entry for the id, VecNormalize, one torch thread) over SB3's
+``DummyVecEnv`` and over the batched env (``train.py --vec-env batched``: ``to_sb3(make_vec(...))``), measured side by
+side: ``train_steps`` environment steps of ``learn`` per round (rounded up to whole rollouts), learner included
+(env-steps per second); the ratio batched / DummyVecEnv is reported per number of copies.
 """
 
 from __future__ import annotations
@@ -82,6 +88,12 @@ class SpeedConfig:
     """eye-in-hand renderers of the rows that render, measured side by side"""
     rgb_num_envs: tuple[int, ...] = (64, 256)
     """copies of the batched rgb rows (make_vec with obs_mode="rgb", renderer="raycast") of each vector env"""
+    train_envs: tuple[str, ...] = ("vsenvs/PointDepth-v0",)
+    """environments (robot=free) of the training-throughput rows: PPO over DummyVecEnv and over the batched env"""
+    train_num_envs: tuple[int, ...] = (8, 64)
+    """copies of the training-throughput rows"""
+    train_steps: int = 16384
+    """environment steps of PPO ``learn`` per training row and round (whole rollouts)"""
     photometric_sizes: tuple[str, ...] = ("84x84", "160x120")
     """feature image sizes (WxH) of the PhotometricServo rows: its features step on the free camera at that
     ``feature_size``, and one step of the ``photometric-vs`` law (L at the desired image) on its images"""
@@ -150,6 +162,37 @@ def _vector_runner(make: Callable[[], Any], steps: int, seed: int) -> Callable[[
         return {"rate": steps * venv.num_envs / (time.perf_counter() - t0)}
 
     run()
+    return run
+
+
+def _train_runner(env_id: str, vec_env: str, n_envs: int, steps: int, seed: int) -> Callable[[], dict[str, float]]:
+    """PPO as ``train.py --vec-env <vec_env>`` builds it (robot=free), ``steps`` env steps of ``learn`` per call."""
+    import torch
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.train import TrainArgs, _algo_kwargs, _make_venv, algo_class, resolve_config
+
+    config = resolve_config(TrainArgs(env=env_id, n_envs=n_envs, seed=seed, env_kwargs={"robot": "free"}))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # train.py's default --torch-threads
+    try:
+        venv = _make_venv(config, vec_env, robot="free")
+        if config.normalize is not None:
+            venv = VecNormalize(venv, **config.normalize)
+        model = algo_class(config.algo)(config.policy, venv, seed=seed, device="cpu",
+                                        **_algo_kwargs(config, 6))
+    finally:
+        torch.set_num_threads(threads)
+
+    def run() -> dict[str, float]:
+        torch.set_num_threads(1)
+        try:
+            before, t0 = model.num_timesteps, time.perf_counter()
+            model.learn(steps, reset_num_timesteps=False)
+            return {"rate": (model.num_timesteps - before) / (time.perf_counter() - t0)}
+        finally:
+            torch.set_num_threads(threads)
+
     return run
 
 
@@ -246,8 +289,13 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
         for value in values:
             if value not in known:
                 raise ValueError(f"{name} must be among {', '.join(known)}; got {value!r}")
-    for name in ("steps", "repeats", "num_envs"):
+    for name in ("steps", "repeats", "num_envs", "train_steps"):
         check_int(name, getattr(config, name), minimum=1)
+    for value in config.train_envs:
+        if value not in SUPPORTED_ENV_IDS:
+            raise ValueError(f"train_envs must be among {', '.join(SUPPORTED_ENV_IDS)}; got {value!r}")
+    train_copies = [check_int("train_num_envs", int(n) if str(n).isdigit() else n, minimum=1)
+                    for n in config.train_num_envs]
     try:
         rgb_copies = [int(n) for n in config.rgb_num_envs]  # the command line gives strings
     except ValueError:
@@ -310,6 +358,12 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
                 runners[key] = _vector_runner(lambda e=env_id, n=n_rgb: make_vec(
                     e, num_envs=n, robot="free", obs_mode="rgb", renderer="raycast"), 50, config.seed)
                 meta[key] = {"kind": "vector", "env_id": env_id, "obs_mode": "rgb", "renderer": "raycast"}
+    for env_id in config.train_envs:
+        for n in train_copies:
+            for vec_env, name in (("dummy", "DummyVecEnv"), ("batched", "batched")):
+                key = f"{env_id} PPO train {name} num_envs={n} robot=free"
+                runners[key] = _train_runner(env_id, vec_env, n, config.train_steps, config.seed)
+                meta[key] = {"kind": "train", "env_id": env_id, "vec_env": vec_env, "num_envs": n}
     rounds: dict[str, list[dict[str, float]]] = {k: [] for k in runners}
     for r in range(config.repeats):
         for key, run in runners.items():
@@ -373,6 +427,11 @@ def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
             single = f"{row['env_id']} robot=free obs_mode=rgb"
             if row.get("obs_mode") == "rgb" and single in results:
                 out[f"{key} / single env rgb steps (pybullet)"] = _round_ratio(row["rates"], results[single]["rates"])
+    for key, row in results.items():
+        if row["kind"] == "train" and row["vec_env"] == "batched":
+            dummy = key.replace(" batched ", " DummyVecEnv ")
+            if dummy in results:
+                out[f"{key} / DummyVecEnv"] = _round_ratio(row["rates"], results[dummy]["rates"])
     return out
 
 

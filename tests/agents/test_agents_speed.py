@@ -14,7 +14,8 @@ from agents.cli import main as cli_main
 def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     out = tmp_path / "speed.json"
     assert cli_main(["speed", "--env-ids", "vsenvs/PointDepth-v0", "--robots", "free", "--obs-modes", "features",
-                     "rgb", "--steps", "20", "--repeats", "2", "--num-envs", "4", "--json", str(out)]) == 0
+                     "rgb", "--steps", "20", "--repeats", "2", "--num-envs", "4", "--train-num-envs", "2",
+                     "--train-steps", "64", "--json", str(out)]) == 0
     report = json.loads(out.read_text())
     results = report["results"]
     env_rgb = results["vsenvs/PointDepth-v0 robot=free obs_mode=rgb"]
@@ -31,6 +32,12 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     # ratios between rows: the median of the ratios measured round by round
     assert ratios["vsenvs/PointDepth-v0 make_vec num_envs=4 robot=free / SyncVectorEnv"] == pytest.approx(
         np.median(np.array(vec["rates"]) / np.array(sync["rates"])))
+    # PPO over DummyVecEnv and over the batched env, side by side: whole rollouts of learn per round
+    dummy = results["vsenvs/PointDepth-v0 PPO train DummyVecEnv num_envs=2 robot=free"]
+    batched = results["vsenvs/PointDepth-v0 PPO train batched num_envs=2 robot=free"]
+    assert len(dummy["rates"]) == len(batched["rates"]) == 2
+    assert ratios["vsenvs/PointDepth-v0 PPO train batched num_envs=2 robot=free / DummyVecEnv"] == pytest.approx(
+        np.median(np.array(batched["rates"]) / np.array(dummy["rates"])))
     table = capsys.readouterr().out
     assert "| vsenvs/PointDepth-v0 robot=free obs_mode=features |" in table and "Machine: " in table
     # the tables of docs/speed.md from the JSON
@@ -52,6 +59,8 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     (["--robots", "ur5"], "robots must be among panda, free"),
     (["--vector-envs", "vsenvs/SphereRadius-v0"], "vector_envs must be among"),
     (["--steps", "0"], "steps must be an integer >= 1, got 0"),
+    (["--train-envs", "vsenvs/PointDepth-v1"], "train_envs must be among vsenvs/PointDepth-v0"),
+    (["--train-num-envs", "0"], "train_num_envs must be an integer >= 1, got 0"),
 ])
 def test_speed_rejects_bad_arguments_before_measuring(tmp_path, capsys, args, match):
     with pytest.raises(SystemExit) as exc:
