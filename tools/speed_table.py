@@ -58,6 +58,15 @@ def tables(report: dict) -> str:
     for key, value in ratios.items():
         if "make_vec" in key:
             lines += ["", f"{key}: {value:.2f}"]
+    train = [(k, row) for k, row in results.items() if row["kind"] == "train" and row["vec_env"] == "batched"]
+    if train:
+        lines += ["", "| PPO training, robot=free | copies | DummyVecEnv, env-steps/s | batched, env-steps/s "
+                  "| batched / DummyVecEnv (same rounds) |", "|---|---:|---:|---:|---:|"]
+        for key, row in train:
+            dummy = key.replace(" batched ", " DummyVecEnv ")
+            ratio = ratios.get(f"{key} / DummyVecEnv")
+            lines.append(f"| `{row['env_id']}` | {row['num_envs']} | {_rate(results, dummy)} | {row['median']:,.0f} "
+                         f"| {'-' if ratio is None else f'{ratio:.2f}'} |")
     return "\n".join(lines)
 
 

@@ -419,11 +419,13 @@ class BatchedPointDepthEnv(VectorEnv):
             sim.close()
 
 
-def _copy_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
-    """Copy ``i``'s info dict, as the single environment returns it, from the merged arrays of ``infos``."""
-    info: dict[str, Any] = {key: infos[key][i].item() for key in _INFO_KEYS}
-    info["reward_terms"] = {k: v[i].item() for k, v in infos["reward_terms"].items() if not k.startswith("_")}
-    return info
+def _copy_infos(infos: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
+    """Each copy's info dict, as the single environment returns it (Python scalars), from the merged arrays of
+    ``infos``."""
+    columns = {key: infos[key].tolist() for key in _INFO_KEYS}
+    terms = {k: v.tolist() for k, v in infos["reward_terms"].items() if not k.startswith("_")}
+    return [{**{key: col[i] for key, col in columns.items()}, "reward_terms": {k: col[i] for k, col in terms.items()}}
+            for i in range(num_envs)]
 
 
 def to_sb3(venv: BatchedPointDepthEnv):
@@ -454,7 +456,7 @@ def to_sb3(venv: BatchedPointDepthEnv):
                 raise ValueError("options are not supported by the batched environment")
             seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
             obs, infos = venv.reset(seed=seeds)
-            self.reset_infos = [_copy_info(infos, i) for i in range(venv.num_envs)]
+            self.reset_infos = _copy_infos(infos, venv.num_envs)
             self._reset_seeds()
             self._reset_options()
             return obs
@@ -465,15 +467,15 @@ def to_sb3(venv: BatchedPointDepthEnv):
         def step_wait(self):
             obs, rewards, terminated, truncated, infos = venv.step(self._actions)
             dones = terminated | truncated
-            final = infos.get("final_info")
-            out = []
+            out = _copy_infos(infos, venv.num_envs)
+            if dones.any():
+                final = _copy_infos(infos["final_info"], venv.num_envs)
+                for i in np.flatnonzero(dones):
+                    self.reset_infos[i] = out[i]
+                    out[i] = final[i]
+                    out[i]["terminal_observation"] = infos["final_obs"][i]
             for i in range(venv.num_envs):
-                info = _copy_info(final if dones[i] else infos, i)
-                info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                if dones[i]:
-                    info["terminal_observation"] = infos["final_obs"][i]
-                    self.reset_infos[i] = _copy_info(infos, i)
-                out.append(info)
+                out[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             return obs, rewards.astype(np.float32), dones, out
 
         def close(self) -> None:

@@ -52,6 +52,9 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     assert f"| `vsenvs/PointDepth-v0` | - | {free_rate:,.0f} |" in readme
     assert "| `vsenvs/PointDepth-v0` | - | - | - |" in readme  # no robot=panda rows were measured
     assert "make_vec num_envs=4 robot=free / SyncVectorEnv: " in readme
+    ratio = ratios["vsenvs/PointDepth-v0 PPO train batched num_envs=2 robot=free / DummyVecEnv"]
+    assert (f"| `vsenvs/PointDepth-v0` | 2 | {dummy['median']:,.0f} | {batched['median']:,.0f} | {ratio:.2f} |"
+            in readme)
 
 
 @pytest.mark.parametrize(("args", "match"), [

@@ -192,23 +192,29 @@ def test_wheeled_base_trains_and_reports_with_its_baseline(tmp_path, env_id, bas
 
 def test_batched_vec_env_trains_reports_and_is_deterministic(tmp_path):
     """--vec-env batched: a real PPO run over to_sb3(make_vec(...)) with VecNormalize, the run folder and the report
-    as with DummyVecEnv, the evaluation on the single env's seeds; two runs with one seed give identical models."""
+    as with DummyVecEnv, the evaluation on the single env's seeds; two runs with one seed give identical models, and
+    identical to the DummyVecEnv run's (the copies' trajectories are the single envs')."""
     import numpy as np
 
-    models = []
-    for name in ("a", "b"):
+    models, lengths = [], []
+    for name, vec_env in (("a", "batched"), ("b", "batched"), ("c", "dummy")):
         run = tmp_path / name
-        result = train(TrainArgs(timesteps=256, n_envs=4, hyperparams=TINY, eval_episodes=2, baselines=["active-sfm"],
-                                 env_kwargs={"robot": "free"}, vec_env="batched", out=str(run), progress_bar=False,
-                                 checkpoint_freq=128))
-        assert result.model.num_timesteps == 256
-        assert type(result.model.get_env().venv.venv).__name__ == "_Adapter"
-        _check_run_folder(run, steps=256)
-        assert yaml.safe_load((run / "args.yml").read_text())["vec_env"] == "batched"
+        result = train(TrainArgs(timesteps=640, n_envs=4, hyperparams=TINY, eval_episodes=2, baselines=["active-sfm"],
+                                 env_kwargs={"robot": "free"}, vec_env=vec_env, out=str(run), progress_bar=False,
+                                 checkpoint_freq=320))
+        assert result.model.num_timesteps == 768  # whole rollouts of 4 x 64 steps
+        _check_run_folder(run, steps=768)
+        assert yaml.safe_load((run / "args.yml").read_text())["vec_env"] == vec_env
         models.append(result.model)
-    for pa, pb in zip(models[0].policy.parameters(), models[1].policy.parameters()):
-        assert np.array_equal(pa.detach().numpy(), pb.detach().numpy())
-    np.testing.assert_array_equal(models[0].get_env().obs_rms.mean, models[1].get_env().obs_rms.mean)
+        # the episode log (Monitor / VecMonitor's info["episode"]): the same episodes end at the same steps
+        rows = (run / "train_episodes.csv").read_text().splitlines()[1:]
+        lengths.append([(r.split(",")[0], r.split(",")[2]) for r in rows])
+    assert type(models[0].get_env().venv.venv).__name__ == "_Adapter"
+    assert lengths[0] == lengths[1] == lengths[2] and len(lengths[0]) >= 4
+    for other in models[1:]:
+        for pa, pb in zip(models[0].policy.parameters(), other.policy.parameters()):
+            assert np.array_equal(pa.detach().numpy(), pb.detach().numpy())
+        np.testing.assert_array_equal(models[0].get_env().obs_rms.mean, other.get_env().obs_rms.mean)
 
 
 @pytest.mark.parametrize("change, needle", [
