@@ -188,3 +188,49 @@ def test_wheeled_base_trains_and_reports_with_its_baseline(tmp_path, env_id, bas
     results = load_results(run / "report")
     labels = [p["label"] for p in results["policies"]]
     assert labels[0] == "ppo:model.zip" and baseline in labels
+
+
+def test_batched_vec_env_trains_reports_and_is_deterministic(tmp_path):
+    """--vec-env batched: a real PPO run over to_sb3(make_vec(...)) with VecNormalize, the run folder and the report
+    as with DummyVecEnv, the evaluation on the single env's seeds; two runs with one seed give identical models, and
+    identical to the DummyVecEnv run's (the copies' trajectories are the single envs')."""
+    import numpy as np
+
+    models, lengths = [], []
+    for name, vec_env in (("a", "batched"), ("b", "batched"), ("c", "dummy")):
+        run = tmp_path / name
+        result = train(TrainArgs(timesteps=640, n_envs=4, hyperparams=TINY, eval_episodes=2, baselines=["active-sfm"],
+                                 env_kwargs={"robot": "free"}, vec_env=vec_env, out=str(run), progress_bar=False,
+                                 checkpoint_freq=320))
+        assert result.model.num_timesteps == 768  # whole rollouts of 4 x 64 steps
+        _check_run_folder(run, steps=768)
+        assert yaml.safe_load((run / "args.yml").read_text())["vec_env"] == vec_env
+        models.append(result.model)
+        # the episode log (Monitor / VecMonitor's info["episode"]): the same episodes end at the same steps
+        rows = (run / "train_episodes.csv").read_text().splitlines()[1:]
+        lengths.append([(r.split(",")[0], r.split(",")[2]) for r in rows])
+    assert type(models[0].get_env().venv.venv).__name__ == "_Adapter"
+    assert lengths[0] == lengths[1] == lengths[2] and len(lengths[0]) >= 4
+    for other in models[1:]:
+        for pa, pb in zip(models[0].policy.parameters(), other.policy.parameters()):
+            assert np.array_equal(pa.detach().numpy(), pb.detach().numpy())
+        np.testing.assert_array_equal(models[0].get_env().obs_rms.mean, other.get_env().obs_rms.mean)
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"env": "vsenvs/SphereRadius-v0"}, "vsenvs/PointDepth-v0, vsenvs/IBVSReach-v0"),
+    ({"env": "vsenvs/PointDepth-v1"}, "supports the envs"),
+    ({"env_kwargs": {}}, "robot must be one of 'free'; got 'panda'"),
+    ({"env_kwargs": {"robot": "free", "obs_mode": "rgb+features"}}, "obs_mode"),
+    ({"env_kwargs": {"robot": "free", "observer": "ekf"}}, "observer"),
+    ({"algo": "ppo+active-sfm"}, "residual"),
+    ({"vec_env": "ray"}, "'dummy', 'subproc', 'batched'"),
+])
+def test_batched_vec_env_refuses_what_it_cannot_train_before_writing(tmp_path, change, needle):
+    runs = tmp_path / "runs"
+    args = TrainArgs(**{**TrainArgs(runs_dir=str(runs), timesteps=128, n_envs=2, hyperparams=TINY, vec_env="batched",
+                                    env_kwargs={"robot": "free"}, progress_bar=False).__dict__, **change})
+    with pytest.raises(ValueError) as err:
+        train(args)
+    assert needle in str(err.value)
+    assert list(tmp_path.iterdir()) == []
