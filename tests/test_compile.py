@@ -20,7 +20,8 @@ from numba.core.types import Type
 
 import vsenvs
 from agents.cli import main as cli_main
-from vsenvs.compile import (
+from vsenvs.compile import compile_kernels, main
+from vsenvs.kernel_cache import (
     KERNELS_FILE,
     _kernel,
     _parse_type,
@@ -28,10 +29,8 @@ from vsenvs.compile import (
     _tasks,
     _type_names,
     _type_text,
-    compile_kernels,
     compile_workers,
     kernel_selection,
-    main,
     warm_up,
 )
 
@@ -42,7 +41,7 @@ FIRST_USE = textwrap.dedent("""
     import json, sys
     import gymnasium as gym
     from numba.core import event
-    import vsenvs, vsenvs.compile as vc
+    import vsenvs, vsenvs.kernel_cache as vc
     compiled = []
     class Listener(event.Listener):
         def on_start(self, ev):

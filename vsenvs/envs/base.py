@@ -334,13 +334,13 @@ class SimulationLifecycle:
     def _warm_up_kernels(self, robot: str) -> None:
         """Before the robot is built: with ``VSENVS_COMPILE_WORKERS`` >= 2 and the default ``robot``, compile the
         kernels the default configuration's first reset and step call that the cache lacks, in parallel
-        (:func:`vsenvs.compile.warm_up`; once per process and id; nothing when they are cached)."""
+        (:func:`vsenvs.kernel_cache.warm_up`; once per process and id; nothing when they are cached)."""
         try:
             spec = spec_of_class(type(self))
         except ValueError:
             return
         if robot == spec.robots[0]:
-            from vsenvs.compile import warm_up
+            from vsenvs.kernel_cache import warm_up
 
             warm_up(spec.id)
 
