@@ -339,3 +339,91 @@ def test_bad_arguments_raise() -> None:
         ekf.update(0, 0.0, 0.0)
     with pytest.raises(ValueError, match="u must have shape"):
         ekf.predict(np.zeros(3))
+
+
+# ----------------------------------------------------------------------------- the log inverse depth (log-dd-ekf)
+@pytest.mark.parametrize("rho", [0.5, 2.0, 1e-3])
+def test_log_inverse_depth_bearing_jacobians_match_central_differences(rho: float) -> None:
+    pose = np.array([0.3, -0.2, 0.6])
+    lm = np.array([0.1, 0.4, 0.2, math.log(rho)])
+    beta, hp, hl = bearing(pose, lm, OFFSET, log_inverse_depth=True)
+    # the same bearing as the inverse depth rho, and dh/d(ln rho) = rho dh/drho
+    lin = bearing(pose, np.array([0.1, 0.4, 0.2, rho]), OFFSET)
+    assert beta == pytest.approx(lin[0], abs=1e-13)
+    assert hl[3] == pytest.approx(rho * lin[2][3], rel=1e-12)
+    np.testing.assert_allclose(hp, _num_jac(lambda p: bearing(p, lm, OFFSET, log_inverse_depth=True)[0], pose),
+                               atol=1e-7)
+    np.testing.assert_allclose(hl, _num_jac(lambda q: bearing(pose, q, OFFSET, log_inverse_depth=True)[0], lm),
+                               atol=1e-7)
+
+
+def test_a_landmark_at_infinity_is_the_compass_of_its_ray() -> None:
+    """ln rho = -inf (rho = 0): the bearing is phi - theta whatever the robot's position, in both forms."""
+    for pose in (np.array([0.3, -0.2, 0.6]), np.array([-4.0, 7.0, -2.0])):
+        beta, hp, hl = bearing(pose, np.array([0.1, 0.4, 0.2, -np.inf]), OFFSET, log_inverse_depth=True)
+        assert beta == pytest.approx(float(wrap_angle(0.2 - pose[2])), abs=1e-15)
+        np.testing.assert_array_equal(hp, [0.0, 0.0, -1.0])
+        np.testing.assert_array_equal(hl, [0.0, 0.0, 1.0, 0.0])
+        assert bearing(pose, np.array([0.1, 0.4, 0.2, 0.0]), OFFSET)[0] == beta
+    with pytest.raises(ValueError, match="landmark must be finite"):
+        bearing(np.zeros(3), np.array([0.1, 0.4, 0.2, -np.inf]), OFFSET)
+
+
+def test_log_inverse_depth_to_euclidean_and_its_covariance_against_monte_carlo() -> None:
+    """m = anchor + (cos phi, sin phi) exp(-s): the Jacobian by central differences, and J P J^T against the sample
+    covariance of 200,000 points mapped from a small Gaussian on (x0, y0, phi, s) (5 % on rho)."""
+    lm = np.array([0.5, -0.5, 0.7, math.log(0.4)])
+    m, jac = landmark_point(lm, log_inverse_depth=True)
+    np.testing.assert_allclose(m, [0.5 + math.cos(0.7) / 0.4, -0.5 + math.sin(0.7) / 0.4], atol=1e-12)
+    np.testing.assert_allclose(jac, _num_jac(lambda q: landmark_point(q, log_inverse_depth=True)[0], lm), atol=1e-6)
+    cov = np.diag([1e-4, 2e-4, 1e-5, 0.05**2])
+    cov[0, 1] = cov[1, 0] = 5e-5
+    rng = np.random.default_rng(3)
+    q = rng.multivariate_normal(lm, cov, 200_000)
+    rho = np.exp(q[:, 3])
+    pts = q[:, :2] + np.stack([np.cos(q[:, 2]), np.sin(q[:, 2])], axis=1) / rho[:, None]
+    np.testing.assert_allclose(np.cov(pts.T), jac @ cov @ jac.T, rtol=0.03, atol=1e-6)
+    # the filter's Euclidean state is the same map of its block
+    ekf = EKFSLAM(1, B, camera_offset=OFFSET, log_inverse_depth=True, max_range=MAX_RANGE)
+    ekf.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-5]))
+    ekf.update(0, 0.3, 1e-5)
+    est, ecov = ekf.euclidean()
+    m, jac = landmark_point(ekf.state[3:7], log_inverse_depth=True)
+    np.testing.assert_allclose(est[3:5], m, atol=1e-12)
+    np.testing.assert_allclose(ecov[3:5, 3:5], jac @ ekf.covariance[3:7, 3:7] @ jac.T, atol=1e-12)
+
+
+def test_log_inverse_depth_initialisation_is_consistent() -> None:
+    """The prior of s = ln rho spans [1 / max_range, 1 / min_range] at two sigma, and the NEES of the initialisation
+    alone over 4,000 Monte-Carlo draws (true pose from the prior, true depth from the prior of s, a noisy bearing)
+    of (pose, phi, s), 5 degrees of freedom, has mean 5 within its 99.9 % chi-square bound."""
+    ekf = EKFSLAM(1, B, camera_offset=OFFSET, min_range=0.6, log_inverse_depth=True, max_range=MAX_RANGE)
+    assert ekf.log_rho0 - 2 * ekf.sigma_log_rho == pytest.approx(math.log(1 / MAX_RANGE))
+    assert ekf.log_rho0 + 2 * ekf.sigma_log_rho == pytest.approx(math.log(1 / 0.6))
+    rng = np.random.default_rng(11)
+    pose, pose_cov, r = np.array([1.0, -1.0, 0.7]), np.diag([0.01, 0.02, 0.003]), 0.003**2
+    n, total = 4000, 0.0
+    keep = [0, 1, 2, 5, 6]
+    for _ in range(n):
+        true_pose = rng.multivariate_normal(pose, pose_cov)
+        s = rng.normal(ekf.log_rho0, ekf.sigma_log_rho)
+        beta = rng.uniform(-0.5, 0.5)
+        true_phi = true_pose[2] + beta
+        ekf.reset(pose, pose_cov)
+        ekf.update(0, beta + rng.normal(0.0, math.sqrt(r)), r)
+        e = ekf.state[keep] - np.array([*true_pose, true_phi, s])
+        e[2], e[3] = wrap_angle(e[2]), wrap_angle(e[3])
+        total += e @ np.linalg.solve(ekf.covariance[np.ix_(keep, keep)], e)
+    lo, hi = chi2.ppf(0.0005, 5 * n) / n, chi2.ppf(0.9995, 5 * n) / n
+    assert lo <= total / n <= hi, total / n
+
+
+def test_log_inverse_depth_arguments() -> None:
+    with pytest.raises(ValueError, match="log_inverse_depth=True needs max_range"):
+        EKFSLAM(2, B, log_inverse_depth=True)
+    with pytest.raises(ValueError, match="log_inverse_depth=True needs max_range"):
+        EKFSLAM(2, B, min_range=0.6, log_inverse_depth=True, max_range=0.5)
+    with pytest.raises(ValueError, match="log_inverse_depth must be True or False"):
+        EKFSLAM(2, B, log_inverse_depth="yes", max_range=5.0)
+    with pytest.raises(ValueError, match="max_range"):
+        EKFSLAM(2, B, max_range=-1.0)

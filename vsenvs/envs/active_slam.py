@@ -44,8 +44,10 @@ ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
 
 #: The EKF-SLAM variants of ``slam_filter`` (vsenvs.estimators.ekf_slam): ``"ekf"`` (v0: Jacobians at the latest
 #: estimates), ``"oc-ekf"`` (the observability-constrained EKF of Huang, Mourikis & Roumeliotis 2010, Hesch et al.
-#: 2014) and ``"dd-ekf"`` (the bearing update by second-order divided differences, Nørgaard, Poulsen & Ravn 2000).
-SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf")
+#: 2014), ``"dd-ekf"`` (the bearing update by second-order divided differences, Nørgaard, Poulsen & Ravn 2000) and
+#: ``"log-dd-ekf"`` (``"dd-ekf"`` with each landmark's inverse depth held as its logarithm, whose prior spans the
+#: camera's range ``[min_range, max_range]``: no mass at negative or beyond-range depths).
+SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf", "log-dd-ekf")
 
 #: Standard deviation (m) that info["estimate_covariance"] gives to a landmark not yet seen.
 UNSEEN_STD = 1000.0
@@ -335,7 +337,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                            wheel_noise_floor=0.0 if self.odometry_noise > 0 else 1e-5,
                            camera_offset=self.camera_offset, min_range=0.6,
                            observability_constrained=self.slam_filter == "oc-ekf",
-                           divided_difference=self.slam_filter == "dd-ekf")
+                           divided_difference=self.slam_filter in ("dd-ekf", "log-dd-ekf", "delayed-dd-ekf"),
+                           log_inverse_depth=self.slam_filter == "log-dd-ekf",
+                           max_range=self.max_range if self.slam_filter == "log-dd-ekf" else None)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         n = self.n_landmarks

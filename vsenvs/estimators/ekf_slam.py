@@ -175,14 +175,18 @@ def motion(pose: np.ndarray, u: np.ndarray, half_axle: float) -> tuple[np.ndarra
 
 
 @njit(cache=True)
-def _bearing(x: np.ndarray, i0: int, dx: float, dy: float, hp: np.ndarray, hl: np.ndarray) -> float:
+def _bearing(x: np.ndarray, i0: int, dx: float, dy: float, hp: np.ndarray, hl: np.ndarray,
+             lg: bool = False) -> float:
     """Predicted bearing of the landmark whose block starts at ``x[i0]``; fills ``hp`` (3,) = dh/dpose and
-    ``hl`` (4,) = dh/d(x0, y0, phi, rho)."""
+    ``hl`` (4,) = dh/d(x0, y0, phi, rho). With ``lg`` the fourth entry is ``s = ln rho`` (then ``hl[3]`` is
+    dh/ds = rho dh/drho)."""
     th = x[2]
     ct, st = math.cos(th), math.sin(th)
     cx = x[0] + dx * ct - dy * st
     cy = x[1] + dx * st + dy * ct
     x0, y0, phi, rho = x[i0], x[i0 + 1], x[i0 + 2], x[i0 + 3]
+    if lg:
+        rho = math.exp(rho)
     cp, sp = math.cos(phi), math.sin(phi)
     ex, ey = x0 - cx, y0 - cy
     ddx = rho * ex + cp
@@ -200,35 +204,51 @@ def _bearing(x: np.ndarray, i0: int, dx: float, dy: float, hp: np.ndarray, hl: n
     hl[1] = rho * gy
     hl[2] = gx * (-sp) + gy * cp
     hl[3] = gx * ex + gy * ey
+    if lg:
+        hl[3] *= rho
     return _wrap(math.atan2(ddy, ddx) - th)
 
 
-def bearing(pose: np.ndarray, landmark: np.ndarray, camera_offset: tuple[float, float] = (0.0, 0.0)
-            ) -> tuple[float, np.ndarray, np.ndarray]:
+def _as_landmark(landmark: np.ndarray, log_inverse_depth: bool) -> np.ndarray:
+    """``landmark`` (4,) checked finite, except a fourth entry of ``-inf`` with ``log_inverse_depth`` (rho = 0)."""
+    if not isinstance(log_inverse_depth, (bool, np.bool_)):
+        raise ValueError(f"log_inverse_depth must be True or False, got {log_inverse_depth!r}")
+    if log_inverse_depth and np.shape(landmark) == (4,) and np.asarray(landmark)[3] == -np.inf:
+        return np.concatenate([as_array("landmark", np.asarray(landmark)[:3], (3,)), [-np.inf]])
+    return as_array("landmark", landmark, (4,))
+
+
+def bearing(pose: np.ndarray, landmark: np.ndarray, camera_offset: tuple[float, float] = (0.0, 0.0),
+            log_inverse_depth: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
     """Bearing of an inverse-depth landmark from the camera on the robot, with its Jacobians.
 
     Args:
         pose: (3,) robot pose ``(x, y, theta)`` (world frame; m, rad).
-        landmark: (4,) ``(x0, y0, phi, rho)`` (m, m, rad, 1/m).
+        landmark: (4,) ``(x0, y0, phi, rho)`` (m, m, rad, 1/m), or ``(x0, y0, phi, ln rho)`` with
+            ``log_inverse_depth`` (``ln rho = -inf``: a landmark at infinity).
         camera_offset: the camera centre's horizontal position ``(d_x, d_y)`` in the base frame (m).
+        log_inverse_depth: the fourth entry is ``ln rho`` (module docstring); ``H_landmark[3]`` is then the
+            derivative with respect to it.
 
     Returns:
         ``(beta, H_pose (3,), H_landmark (4,))``; beta in (-pi, pi].
     """
-    x = np.concatenate([as_array("pose", pose, (3,)), as_array("landmark", landmark, (4,))])
+    x = np.concatenate([as_array("pose", pose, (3,)), _as_landmark(landmark, log_inverse_depth)])
     hp, hl = np.empty(3), np.empty(4)
-    beta = _bearing(x, 3, float(camera_offset[0]), float(camera_offset[1]), hp, hl)
+    beta = _bearing(x, 3, float(camera_offset[0]), float(camera_offset[1]), hp, hl, bool(log_inverse_depth))
     return beta, hp, hl
 
 
-def landmark_point(landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def landmark_point(landmark: np.ndarray, log_inverse_depth: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The Euclidean point ``m = (x0, y0) + (cos phi, sin phi) / rho`` (2,) of an inverse-depth landmark (4,) and its
-    Jacobian (2, 4) (rho clamped to >= 1e-6 1/m: a landmark at infinity maps 1,000 km away)."""
-    x0, y0, phi, rho = as_array("landmark", landmark, (4,))
-    rho = max(rho, 1e-6)
+    Jacobian (2, 4) (rho clamped to >= 1e-6 1/m: a landmark at infinity maps 1,000 km away). With
+    ``log_inverse_depth`` the fourth entry is ``ln rho`` and the Jacobian's last column is ``d m / d ln rho``."""
+    x0, y0, phi, q = _as_landmark(landmark, log_inverse_depth)
+    rho = max(math.exp(q) if log_inverse_depth else q, 1e-6)
+    dr = rho if log_inverse_depth else 1.0
     c, s = math.cos(phi), math.sin(phi)
     m = np.array([x0 + c / rho, y0 + s / rho])
-    j = np.array([[1.0, 0.0, -s / rho, -c / rho**2], [0.0, 1.0, c / rho, -s / rho**2]])
+    j = np.array([[1.0, 0.0, -s / rho, -c * dr / rho**2], [0.0, 1.0, c / rho, -s * dr / rho**2]])
     return m, j
 
 
@@ -304,7 +324,7 @@ def _project_out(hv: np.ndarray, lin: np.ndarray, nl: np.ndarray) -> None:
 
 @njit(cache=True)
 def _divided_difference(x: np.ndarray, p: np.ndarray, i0: int, dx: float, dy: float, z0: float,
-                        hv: np.ndarray) -> tuple[float, float]:
+                        hv: np.ndarray, lg: bool = False) -> tuple[float, float]:
     """The second-order divided-difference (DD2) quantities of a bearing (Nørgaard, Poulsen & Ravn 2000; module
     docstring). ``z0``: the bearing at the estimate. Fills ``hv`` (7,) with the Jacobian by central differences
     along the eigenvectors ``v_j`` of the covariance ``P7`` of the 7 entries the bearing depends on, with steps
@@ -335,10 +355,10 @@ def _divided_difference(x: np.ndarray, p: np.ndarray, i0: int, dx: float, dy: fl
         step = h * math.sqrt(lam[j])
         for a in range(7):
             loc[a] = mean[a] + step * vec[a, j]
-        zp = z0 + _wrap(_bearing(loc, 3, dx, dy, hp, hl) - z0)
+        zp = z0 + _wrap(_bearing(loc, 3, dx, dy, hp, hl, lg) - z0)
         for a in range(7):
             loc[a] = mean[a] - step * vec[a, j]
-        zm = z0 + _wrap(_bearing(loc, 3, dx, dy, hp, hl) - z0)
+        zm = z0 + _wrap(_bearing(loc, 3, dx, dy, hp, hl, lg) - z0)
         dz = (zp - zm) / (2.0 * step)
         for a in range(7):
             hv[a] += vec[a, j] * dz
@@ -351,18 +371,19 @@ def _divided_difference(x: np.ndarray, p: np.ndarray, i0: int, dx: float, dy: fl
 
 @njit(cache=True)
 def _update(x: np.ndarray, p: np.ndarray, n: int, i0: int, z: float, r: float, dx: float, dy: float,
-            gate2: float, out: np.ndarray, oc: bool, lin: np.ndarray, nl: np.ndarray, dd: bool) -> bool:
+            gate2: float, out: np.ndarray, oc: bool, lin: np.ndarray, nl: np.ndarray, dd: bool,
+            lg: bool = False) -> bool:
     """Gated scalar bearing update in place (the Joseph form's scalar expansion, see the module docstring).
     ``out`` = (innovation, S, NIS). False when rejected. With ``oc`` the Jacobian row is first projected
     (:func:`_project_out`; ``lin`` the pose's linearisation position, ``nl`` (2,) this landmark's rotation column);
     with ``dd`` the row, the prediction and an added variance come from :func:`_divided_difference`."""
     hp = np.empty(3)
     hl = np.empty(4)
-    zhat = _bearing(x, i0, dx, dy, hp, hl)
+    zhat = _bearing(x, i0, dx, dy, hp, hl, lg)
     idx = np.array([0, 1, 2, i0, i0 + 1, i0 + 2, i0 + 3])
     hv = np.concatenate((hp, hl))
     if dd:
-        zhat, var = _divided_difference(x, p, i0, dx, dy, zhat, hv)
+        zhat, var = _divided_difference(x, p, i0, dx, dy, zhat, hv, lg)
     if oc:
         _project_out(hv, lin, nl)
     # ph = P H^T (n,)
@@ -447,7 +468,7 @@ def _initial_rotation_column(x: np.ndarray, dx: float, dy: float, lin: np.ndarra
 @njit(cache=True)
 def _update_many(x: np.ndarray, p: np.ndarray, seen: np.ndarray, visible: np.ndarray, z: np.ndarray, r: np.ndarray,
                  dx: float, dy: float, gate2: float, rho0: float, var_rho: float, out: np.ndarray, oc: bool,
-                 lin: np.ndarray, nls: np.ndarray, dd: bool) -> int:
+                 lin: np.ndarray, nls: np.ndarray, dd: bool, lg: bool = False) -> int:
     """Process the bearings ``z`` (variances ``r``) of the landmarks flagged ``visible``, in id order: initialise the
     unseen ones, gate and update the others. Returns the number rejected by the gate. ``oc``, ``lin`` and ``nls``
     (N, 2) (the landmarks' rotation columns): the observability-constrained variant (:func:`_update`)."""
@@ -462,14 +483,14 @@ def _update_many(x: np.ndarray, p: np.ndarray, seen: np.ndarray, visible: np.nda
                 _initial_rotation_column(x, dx, dy, lin, nls[i])
             _initialise(x, p, n, i0, z[i], r[i], dx, dy, rho0, var_rho)
             seen[i] = True
-        elif not _update(x, p, n, i0, z[i], r[i], dx, dy, gate2, out, oc, lin, nls[i], dd):
+        elif not _update(x, p, n, i0, z[i], r[i], dx, dy, gate2, out, oc, lin, nls[i], dd, lg):
             rejected += 1
     return rejected
 
 
 @njit(cache=True)
 def _euclidean(x: np.ndarray, p: np.ndarray, seen: np.ndarray, est: np.ndarray, cov: np.ndarray,
-               unseen_variance: float = np.nan) -> None:
+               unseen_variance: float = np.nan, lg: bool = False) -> None:
     """``est = g(x)``, ``cov = J P J^T`` of the Euclidean state (EKFSLAM.euclidean), J block-diagonal: I_3 on the
     pose, the (2, 4) Jacobian of ``landmark_point`` on each seen landmark. Landmarks not seen: NaN, or, when
     ``unseen_variance`` is a number, estimate 0 and that variance on the diagonal, uncorrelated."""
@@ -493,12 +514,14 @@ def _euclidean(x: np.ndarray, p: np.ndarray, seen: np.ndarray, est: np.ndarray, 
             est[r] = 0.0 if fill else np.nan
             est[r + 1] = est[r]
             continue
-        rho = max(x[i0 + 3], 1e-6)
+        rho = max(math.exp(x[i0 + 3]) if lg else x[i0 + 3], 1e-6)
+        # d rho / d (the fourth entry): 1, or rho for s = ln rho
+        dr = rho if lg else 1.0
         c, s = math.cos(x[i0 + 2]), math.sin(x[i0 + 2])
         est[r] = x[i0] + c / rho
         est[r + 1] = x[i0 + 1] + s / rho
-        jc[r, 0], jc[r, 1], jc[r, 2], jc[r, 3] = 1.0, 0.0, -s / rho, -c / (rho * rho)
-        jc[r + 1, 0], jc[r + 1, 1], jc[r + 1, 2], jc[r + 1, 3] = 0.0, 1.0, c / rho, -s / (rho * rho)
+        jc[r, 0], jc[r, 1], jc[r, 2], jc[r, 3] = 1.0, 0.0, -s / rho, -c * dr / (rho * rho)
+        jc[r + 1, 0], jc[r + 1, 1], jc[r + 1, 2], jc[r + 1, 3] = 0.0, 1.0, c / rho, -s * dr / (rho * rho)
     width = np.empty(m, dtype=np.int64)
     for r in range(m):
         width[r] = 1 if r < 3 else 4
@@ -554,7 +577,8 @@ class EKFSLAM:
     def __init__(self, n_landmarks: int, half_axle: float, wheel_noise: float = 0.02,
                  wheel_noise_floor: float = 1e-4, camera_offset: tuple[float, float] = (0.0, 0.0),
                  gate_probability: float = 0.99, min_range: float = 0.6,
-                 observability_constrained: bool = False, divided_difference: bool = False) -> None:
+                 observability_constrained: bool = False, divided_difference: bool = False,
+                 log_inverse_depth: bool = False, max_range: float | None = None) -> None:
         if isinstance(n_landmarks, bool) or not isinstance(n_landmarks, (int, np.integer)) or n_landmarks < 1:
             raise ValueError(f"n_landmarks must be a positive integer, got {n_landmarks!r}")
         self.n_landmarks = int(n_landmarks)
@@ -578,6 +602,17 @@ class EKFSLAM:
         if not isinstance(divided_difference, (bool, np.bool_)):
             raise ValueError(f"divided_difference must be True or False, got {divided_difference!r}")
         self.divided_difference = bool(divided_difference)
+        if not isinstance(log_inverse_depth, (bool, np.bool_)):
+            raise ValueError(f"log_inverse_depth must be True or False, got {log_inverse_depth!r}")
+        self.log_inverse_depth = bool(log_inverse_depth)
+        self.max_range = None if max_range is None else check_positive("max_range", max_range)
+        if self.log_inverse_depth:
+            if self.max_range is None or self.max_range <= self.min_range:
+                raise ValueError(f"log_inverse_depth=True needs max_range > min_range ({self.min_range!r}), got "
+                                 f"max_range={max_range!r}")
+            # the prior of s = ln rho: its two-sigma interval is [ln(1 / max_range), ln(1 / min_range)]
+            self.log_rho0 = -0.5 * math.log(self.min_range * self.max_range)
+            self.sigma_log_rho = 0.25 * math.log(self.max_range / self.min_range)
         # OC-EKF: the position at which the pose's rotation column of the unobservable subspace is taken (the last
         # prediction's), and each landmark's anchor rows of that column (fixed when the landmark is initialised)
         self._lin = np.zeros(2)
@@ -657,12 +692,13 @@ class EKFSLAM:
         if not self.initialised[i]:
             if self.observability_constrained:
                 _initial_rotation_column(self._x, dx, dy, self._lin, self._nl[i])
-            _initialise(self._x, self._p, self.dim, i0, z, r, dx, dy, self.rho0, self.sigma_rho**2)
+            _initialise(self._x, self._p, self.dim, i0, z, r, dx, dy, *self._prior())
             self.initialised[i] = True
             self.last_innovation = (0.0, r, 0.0)
             return "initialised"
         ok = _update(self._x, self._p, self.dim, i0, z, r, dx, dy, self.gate2, self._out,
-                     self.observability_constrained, self._lin, self._nl[i], self.divided_difference)
+                     self.observability_constrained, self._lin, self._nl[i], self.divided_difference,
+                     self.log_inverse_depth)
         self.last_innovation = (float(self._out[0]), float(self._out[1]), float(self._out[2]))
         return "updated" if ok else "rejected"
 
@@ -672,14 +708,20 @@ class EKFSLAM:
         number of bearings the gate rejected."""
         dx, dy = self.camera_offset
         return int(_update_many(self._x, self._p, self.initialised, visible, z, variances, dx, dy, self.gate2,
-                                self.rho0, self.sigma_rho**2, self._out, self.observability_constrained, self._lin,
-                                self._nl, self.divided_difference))
+                                *self._prior(), self._out, self.observability_constrained, self._lin,
+                                self._nl, self.divided_difference, self.log_inverse_depth))
+
+    def _prior(self) -> tuple[float, float]:
+        """The mean and variance of a new landmark's fourth entry (rho, or ln rho with ``log_inverse_depth``)."""
+        if self.log_inverse_depth:
+            return self.log_rho0, self.sigma_log_rho**2
+        return self.rho0, self.sigma_rho**2
 
     def predicted_bearing(self, landmark: int) -> tuple[float, np.ndarray]:
         """The predicted bearing of an initialised landmark and the row H (3 + 4N,) of its measurement Jacobian."""
         i0 = POSE_DIM + LANDMARK_DIM * int(landmark)
         hp, hl = np.empty(3), np.empty(4)
-        beta = _bearing(self._x, i0, self.camera_offset[0], self.camera_offset[1], hp, hl)
+        beta = _bearing(self._x, i0, self.camera_offset[0], self.camera_offset[1], hp, hl, self.log_inverse_depth)
         h = np.zeros(self.dim)
         h[:3] = hp
         h[i0:i0 + 4] = hl
@@ -713,5 +755,5 @@ class EKFSLAM:
         m = POSE_DIM + 2 * self.n_landmarks
         est, cov = np.empty(m), np.empty((m, m))
         _euclidean(self._x, self._p, self.initialised, est, cov,
-                   np.nan if unseen_std is None else float(unseen_std) ** 2)
+                   np.nan if unseen_std is None else float(unseen_std) ** 2, self.log_inverse_depth)
         return est, cov
