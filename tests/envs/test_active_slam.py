@@ -229,6 +229,30 @@ def test_slam_filter_changes_the_estimate_only_and_its_default_is_v0() -> None:
         gym.make(ENV_ID, run_to_time_limit=1)
 
 
+@pytest.mark.parametrize("slam_filter", ["log-dd-ekf", "gs-dd-ekf"])
+def test_the_depth_filters_change_the_estimate_only(slam_filter: str) -> None:
+    """``"log-dd-ekf"`` and ``"gs-dd-ekf"`` get the camera's range as the depth prior's far end, change the estimate
+    and never the simulated robot under the same actions, and keep every entry of ``info`` finite."""
+    runs = {}
+    for name in ("dd-ekf", slam_filter):
+        env = gym.make(ENV_ID, slam_filter=name)
+        _, info = env.reset(seed=11)
+        rows = []
+        for _ in range(40):
+            obs, reward, _, _, info = env.step(_weave(info["time"]))
+            assert np.isfinite(info["estimate"]).all() and np.isfinite(info["estimate_covariance"]).all()
+            rows.append(np.concatenate([info["true_value"], info["estimate"]]))
+        runs[name] = np.array(rows)
+        ekf = env.unwrapped.ekf
+        env.close()
+    assert ekf.max_range == env.unwrapped.max_range and ekf.divided_difference
+    assert ekf.log_inverse_depth == (slam_filter == "log-dd-ekf")
+    assert (ekf.depth_hypotheses > 0) == (slam_filter == "gs-dd-ekf")
+    n = 3 + 2 * 8
+    np.testing.assert_array_equal(runs[slam_filter][:, :n], runs["dd-ekf"][:, :n])
+    assert np.abs(runs[slam_filter][:, n:] - runs["dd-ekf"][:, n:]).max() > 1e-6
+
+
 def test_run_to_time_limit_reports_success_and_collision_without_ending() -> None:
     landmarks = np.array([[1.0, 0.0], [3.0, 2.0], [4.0, -2.0], [5.0, 2.0], [2.0, -2.0], [6.0, -2.5], [1.5, 2.5],
                           [3.5, -0.9]])

@@ -427,3 +427,72 @@ def test_log_inverse_depth_arguments() -> None:
         EKFSLAM(2, B, log_inverse_depth="yes", max_range=5.0)
     with pytest.raises(ValueError, match="max_range"):
         EKFSLAM(2, B, max_range=-1.0)
+
+
+# ----------------------------------------------------------------------------- the Gaussian sum over the depth
+def test_gaussian_sum_terms_and_their_moments_at_initialisation() -> None:
+    """The terms span [1 / max_range, 1 / min_range] in geometric progression, neighbours two sigma apart; a new
+    landmark's inverse depth is the moment-matched sum under equal weights, uncorrelated with the rest."""
+    ekf = EKFSLAM(2, B, camera_offset=OFFSET, min_range=0.6, max_range=MAX_RANGE, depth_hypotheses=13)
+    mu, sd = ekf.depth_means, ekf.depth_stds
+    assert mu[0] == pytest.approx(1 / MAX_RANGE) and mu[-1] == pytest.approx(1 / 0.6)
+    np.testing.assert_allclose(mu[1:] / mu[:-1], (MAX_RANGE / 0.6) ** (1 / 12), rtol=1e-12)
+    np.testing.assert_allclose(mu[1:] - mu[:-1], 2 * sd[:-1], rtol=1e-12)
+    ekf.reset(np.array([1.0, -1.0, 0.7]), np.diag([0.01, 0.02, 0.003]))
+    assert ekf.update(1, 0.2, 1e-5) == "initialised" and not ekf.confirmed[1]
+    x, p = ekf.state, ekf.covariance
+    assert x[10] == pytest.approx(mu.mean())
+    assert p[10, 10] == pytest.approx(np.mean(sd**2) + np.var(mu))
+    assert np.count_nonzero(p[10]) == 1
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_gaussian_sum_moves_nothing_until_confirmed_and_confirms_the_term_holding_the_truth(seed: int) -> None:
+    """Driving straight past a landmark 2.9 m away (exact odometry, 3 mrad bearings): until one term holds the
+    confirming weight the bearings change only the landmark's inverse depth entry (its moments), never the pose
+    or the anchor; the confirmed term's two-sigma interval holds the true inverse depth, and from then on the
+    bearings update the state as usual (the gate rejecting about 1 % of them)."""
+    rng = np.random.default_rng(seed)
+    ekf = EKFSLAM(1, B, camera_offset=OFFSET, wheel_noise=1e-6, wheel_noise_floor=1e-7, min_range=0.6,
+                  max_range=MAX_RANGE, depth_hypotheses=13, depth_confidence=0.999)
+    pose = np.zeros(3)
+    ekf.reset(pose, np.diag([1e-6, 1e-6, 1e-7]))
+    point, r = np.array([2.5, 1.5]), 0.003**2
+    anchor = _camera(pose)
+    true_rho = 1 / np.linalg.norm(point - anchor)
+    confirmed_at, rejected = None, 0
+    for k in range(60):
+        if k:
+            pose = motion(pose, np.array([0.05, 0.05]), B)[0]
+            ekf.predict(np.array([0.05, 0.05]))
+        d = point - _camera(pose)
+        z = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2])) + rng.normal(0.0, math.sqrt(r))
+        before_x, before_p = ekf.state, ekf.covariance
+        was = bool(ekf.confirmed[0])
+        outcome = ekf.update(0, z, r)
+        rejected += outcome == "rejected"
+        if k and not was:
+            keep = [0, 1, 2, 3, 4, 5]
+            np.testing.assert_array_equal(ekf.state[keep], before_x[keep])
+            np.testing.assert_array_equal(ekf.covariance[np.ix_(keep, keep)], before_p[np.ix_(keep, keep)])
+        if ekf.confirmed[0] and confirmed_at is None:
+            confirmed_at = k
+            term = int(np.argmin(np.abs(ekf.depth_means - ekf.state[6])))
+            assert ekf.state[6] == ekf.depth_means[term]
+            assert abs(true_rho - ekf.depth_means[term]) <= 2 * ekf.depth_stds[term], (true_rho, term)
+        elif was and outcome == "updated":
+            assert not np.array_equal(ekf.state[:3], before_x[:3])
+    assert confirmed_at is not None and confirmed_at < 50
+    assert rejected <= 4  # the 99 % gate: about 0.6 of the 60 expected
+    assert abs(ekf.state[6] - true_rho) < 0.05 * true_rho
+
+
+def test_gaussian_sum_arguments() -> None:
+    with pytest.raises(ValueError, match="depth_hypotheses must be 0 or an integer >= 2, got 1"):
+        EKFSLAM(2, B, max_range=5.0, depth_hypotheses=1)
+    with pytest.raises(ValueError, match="depth_hypotheses > 0 needs max_range"):
+        EKFSLAM(2, B, depth_hypotheses=5)
+    with pytest.raises(ValueError, match="depth_hypotheses > 0 needs max_range"):
+        EKFSLAM(2, B, max_range=5.0, depth_hypotheses=5, log_inverse_depth=True)
+    with pytest.raises(ValueError, match="depth_confidence must be in"):
+        EKFSLAM(2, B, max_range=5.0, depth_hypotheses=5, depth_confidence=1.0)

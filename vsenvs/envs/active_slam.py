@@ -37,7 +37,8 @@ from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
 from vsenvs.sim.diffdrive import DiffDriveRobot
 
-__all__ = ["ActiveSLAMEnv", "ROBOTS", "LANDMARK_COLOURS", "UNSEEN_STD", "SLAM_FILTERS"]
+__all__ = ["ActiveSLAMEnv", "ROBOTS", "LANDMARK_COLOURS", "UNSEEN_STD", "SLAM_FILTERS", "DEPTH_HYPOTHESES",
+           "DEPTH_CONFIDENCE"]
 
 #: The robot of this environment: the differential-drive base.
 ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
@@ -46,8 +47,14 @@ ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
 #: estimates), ``"oc-ekf"`` (the observability-constrained EKF of Huang, Mourikis & Roumeliotis 2010, Hesch et al.
 #: 2014), ``"dd-ekf"`` (the bearing update by second-order divided differences, Nørgaard, Poulsen & Ravn 2000) and
 #: ``"log-dd-ekf"`` (``"dd-ekf"`` with each landmark's inverse depth held as its logarithm, whose prior spans the
-#: camera's range ``[min_range, max_range]``: no mass at negative or beyond-range depths).
-SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf", "log-dd-ekf")
+#: camera's range ``[min_range, max_range]``: no mass at negative or beyond-range depths) and
+#: ``"gs-dd-ekf"`` (``"dd-ekf"`` with a delayed use of each landmark: a Gaussian sum over its inverse depth,
+#: weighted by its bearings, until one of the sum's terms holds ``DEPTH_CONFIDENCE`` of the weight).
+SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf", "log-dd-ekf", "gs-dd-ekf")
+#: ``"gs-dd-ekf"``: the number of terms of the Gaussian sum over [min_range, max_range] (neighbours two sigma apart,
+#: each of std 9.7 % of its inverse depth for the default range 0.6-5 m) and the weight that confirms one.
+DEPTH_HYPOTHESES = 13
+DEPTH_CONFIDENCE = 0.999
 
 #: Standard deviation (m) that info["estimate_covariance"] gives to a landmark not yet seen.
 UNSEEN_STD = 1000.0
@@ -232,7 +239,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     is not implemented for this environment and raises), ``control_mode="kinematic"`` (the only one),
     ``slam_filter="ekf"`` (one of :data:`SLAM_FILTERS`: ``"ekf"``, the standard EKF-SLAM of v0, whose pose NEES
     grows above its chi-square band under the closed-loop baselines; ``"oc-ekf"``, the observability-constrained
-    EKF; ``"dd-ekf"``, the second-order divided-difference bearing update; see ``vsenvs.estimators.ekf_slam`` and
+    EKF; ``"dd-ekf"``, the second-order divided-difference bearing update; ``"log-dd-ekf"``, the same with the
+    inverse depths held as logarithms; ``"gs-dd-ekf"``, the same with a Gaussian sum over each landmark's inverse
+    depth and its delayed use until one term is confirmed; see ``vsenvs.estimators.ekf_slam`` and
     docs/maths.md#ekf-slam-consistency for what each achieves), ``run_to_time_limit=False`` (True: neither success
     nor a collision ends the episode, ``info["is_success"]``, ``info["collision"]`` and the collision term are still
     reported each step; for studies of the estimator over the whole time limit, ``tools/slam_nees.py``, not for
@@ -337,9 +346,11 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                            wheel_noise_floor=0.0 if self.odometry_noise > 0 else 1e-5,
                            camera_offset=self.camera_offset, min_range=0.6,
                            observability_constrained=self.slam_filter == "oc-ekf",
-                           divided_difference=self.slam_filter in ("dd-ekf", "log-dd-ekf", "delayed-dd-ekf"),
+                           divided_difference=self.slam_filter in ("dd-ekf", "log-dd-ekf", "gs-dd-ekf"),
                            log_inverse_depth=self.slam_filter == "log-dd-ekf",
-                           max_range=self.max_range if self.slam_filter == "log-dd-ekf" else None)
+                           depth_hypotheses=DEPTH_HYPOTHESES if self.slam_filter == "gs-dd-ekf" else 0,
+                           depth_confidence=DEPTH_CONFIDENCE,
+                           max_range=self.max_range if self.slam_filter in ("log-dd-ekf", "gs-dd-ekf") else None)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         n = self.n_landmarks

@@ -86,6 +86,29 @@ two-sigma interval spans from ``min_range`` to infinity (rho = 0 one sigma below
 their prior to include points at infinity. The new block's covariance and its cross-covariance with the
 rest of the state follow from the Jacobian of the initialisation function with respect to the pose and the
 bearing.
+
+Log inverse depth (``log_inverse_depth=True``, with ``max_range``). The fourth entry of each landmark is
+``s = ln rho`` instead of ``rho``: the depth can never be negative, and infinity (rho = 0) is ``s = -inf``, the
+limit that bearings can approach only as their evidence for it grows (``dh/ds = rho dh/drho`` vanishes with rho).
+The prior ``s ~ N(s_0, sigma_s^2)`` has its two-sigma interval ``[ln(1 / max_range), ln(1 / min_range)]`` (the
+camera's range: a landmark is first seen within it). The bearing, its Jacobian, the DD2 points and the Euclidean
+conversion use ``rho = exp(s)``; everything else is unchanged.
+
+Gaussian sum over the depth (``depth_hypotheses = K > 0``, with ``max_range``): a delayed use of each landmark in
+the spirit of Kwok & Dissanayake ("An efficient multiple hypothesis filter for bearing-only SLAM", IROS 2004) and
+Sola, Monin, Devy & Lemaire ("Undelayed initialization in bearing only SLAM", IROS 2005). The prior of the inverse
+depth is a sum of K Gaussians of equal weight, means ``rho_k`` in geometric progression of ratio ``alpha`` from
+``1 / max_range`` to ``1 / min_range`` and stds ``rho_k (alpha - 1) / 2`` (neighbours two sigma apart): each is
+narrow enough (9.7 % of its mean for K = 13 over 0.6-5 m) for the bearing to be nearly linear over it. The anchor
+``(x0, y0, phi)`` enters the state at the first bearing as usual, correlated with the pose; ``rho`` stays
+uncorrelated with everything, so each term is the state with ``(rho_k, sigma_k^2)`` in that entry, and the terms
+share all else. Each later bearing multiplies term k's weight by its likelihood ``N(nu_k; 0, S_k)`` (the EKF's
+innovation and its variance at ``rho_k``, with ``sigma_k^2`` on rho) and updates nothing else: the bearings of an
+unconfirmed landmark are not used for the pose or the map (no information is counted twice; some is discarded).
+Meanwhile the state holds the moment-matched sum in the rho entry (for the Euclidean map). Once one term holds
+``depth_confidence`` of the weight, that term's Gaussian replaces the sum and the landmark is *confirmed*: its
+bearings are processed by the usual update from then on. A bearing that no term admits through the gate is
+rejected.
 """
 
 from __future__ import annotations
@@ -567,10 +590,20 @@ class EKFSLAM:
         divided_difference: False (default): the bearing update linearised at the estimate; True: the
             second-order divided-difference update (DD2, module docstring), which accounts for the curvature of the
             bearing over the covariance (the linearisation error of the poorly known inverse depths).
+        log_inverse_depth: True: each landmark's fourth entry is ``ln rho`` (module docstring); needs
+            ``max_range``.
+        max_range: the farthest distance (m) at which a landmark can be first seen (the camera's range), for
+            ``log_inverse_depth`` and ``depth_hypotheses``; ignored otherwise.
+        depth_hypotheses: 0 (default): the single Gaussian prior on rho; K >= 2: the Gaussian sum of K terms over
+            ``[min_range, max_range]`` and the delayed use of each landmark until one term is confirmed (module
+            docstring); needs ``max_range``, not with ``log_inverse_depth``.
+        depth_confidence: the weight at which a term of the Gaussian sum is confirmed (in (0.5, 1)).
 
     Attributes:
         state: (3 + 4N,) internal state (module docstring); covariance: (3 + 4N, 3 + 4N).
-        initialised: (N,) bool, which landmarks have a block.
+        initialised: (N,) bool, which landmarks have a block; confirmed: (N,) bool, with ``depth_hypotheses``,
+            which of them have a confirmed depth term (always False without).
+        depth_means, depth_stds: (K,) the Gaussian sum's terms (only with ``depth_hypotheses``).
         last_innovation: ``(nu, S, NIS)`` of the last :meth:`update` (accepted or not).
     """
 
@@ -578,7 +611,8 @@ class EKFSLAM:
                  wheel_noise_floor: float = 1e-4, camera_offset: tuple[float, float] = (0.0, 0.0),
                  gate_probability: float = 0.99, min_range: float = 0.6,
                  observability_constrained: bool = False, divided_difference: bool = False,
-                 log_inverse_depth: bool = False, max_range: float | None = None) -> None:
+                 log_inverse_depth: bool = False, max_range: float | None = None, depth_hypotheses: int = 0,
+                 depth_confidence: float = 0.95) -> None:
         if isinstance(n_landmarks, bool) or not isinstance(n_landmarks, (int, np.integer)) or n_landmarks < 1:
             raise ValueError(f"n_landmarks must be a positive integer, got {n_landmarks!r}")
         self.n_landmarks = int(n_landmarks)
@@ -613,6 +647,28 @@ class EKFSLAM:
             # the prior of s = ln rho: its two-sigma interval is [ln(1 / max_range), ln(1 / min_range)]
             self.log_rho0 = -0.5 * math.log(self.min_range * self.max_range)
             self.sigma_log_rho = 0.25 * math.log(self.max_range / self.min_range)
+        if isinstance(depth_hypotheses, bool) or not isinstance(depth_hypotheses, (int, np.integer)) or (
+                depth_hypotheses < 0 or depth_hypotheses == 1):
+            raise ValueError(f"depth_hypotheses must be 0 or an integer >= 2, got {depth_hypotheses!r}")
+        self.depth_hypotheses = int(depth_hypotheses)
+        conf = float(depth_confidence)
+        if not 0.5 < conf < 1.0:
+            raise ValueError(f"depth_confidence must be in (0.5, 1), got {depth_confidence!r}")
+        self.depth_confidence = conf
+        if self.depth_hypotheses:
+            if self.log_inverse_depth or self.max_range is None or self.max_range <= self.min_range:
+                raise ValueError(f"depth_hypotheses > 0 needs max_range > min_range ({self.min_range!r}) and "
+                                 f"log_inverse_depth=False, got max_range={max_range!r}, "
+                                 f"log_inverse_depth={log_inverse_depth!r}")
+            # the Gaussian sum over the inverse depth: means in geometric progression from 1 / max_range to
+            # 1 / min_range, of ratio alpha, each of std rho_k (alpha - 1) / 2 (neighbours two sigma apart)
+            alpha = (self.max_range / self.min_range) ** (1.0 / (self.depth_hypotheses - 1))
+            self.depth_means = np.geomspace(1.0 / self.max_range, 1.0 / self.min_range, self.depth_hypotheses)
+            self.depth_stds = self.depth_means * (alpha - 1.0) / 2.0
+        #: log-weights of each landmark's depth hypotheses; ``confirmed``: the landmarks updated as usual (all of
+        #: them without hypotheses)
+        self._logw = np.zeros((self.n_landmarks, max(self.depth_hypotheses, 1)))
+        self.confirmed = np.zeros(self.n_landmarks, dtype=bool)
         # OC-EKF: the position at which the pose's rotation column of the unobservable subspace is taken (the last
         # prediction's), and each landmark's anchor rows of that column (fixed when the landmark is initialised)
         self._lin = np.zeros(2)
@@ -659,6 +715,8 @@ class EKFSLAM:
         self._lin[:] = self._x[:2]
         self._nl[:] = 0.0
         self.initialised[:] = False
+        self.confirmed[:] = False
+        self._logw[:] = 0.0
         self.last_innovation = (float("nan"), float("nan"), float("nan"))
 
     def predict(self, u: np.ndarray) -> None:
@@ -689,12 +747,17 @@ class EKFSLAM:
     def _update(self, i: int, z: float, r: float) -> str:
         i0 = POSE_DIM + LANDMARK_DIM * i
         dx, dy = self.camera_offset
+        if self.depth_hypotheses and self.initialised[i] and not self.confirmed[i]:
+            return self._weigh_depths(i, z, r)
         if not self.initialised[i]:
             if self.observability_constrained:
                 _initial_rotation_column(self._x, dx, dy, self._lin, self._nl[i])
             _initialise(self._x, self._p, self.dim, i0, z, r, dx, dy, *self._prior())
             self.initialised[i] = True
             self.last_innovation = (0.0, r, 0.0)
+            if self.depth_hypotheses:
+                self._logw[i] = 0.0
+                self._set_depth(i)
             return "initialised"
         ok = _update(self._x, self._p, self.dim, i0, z, r, dx, dy, self.gate2, self._out,
                      self.observability_constrained, self._lin, self._nl[i], self.divided_difference,
@@ -707,9 +770,63 @@ class EKFSLAM:
         (N,), in id order, in one compiled call (the inputs are not checked: the environment's own). Returns the
         number of bearings the gate rejected."""
         dx, dy = self.camera_offset
+        if self.depth_hypotheses:
+            return sum(self._update(i, float(z[i]), float(variances[i])) == "rejected"
+                       for i in np.flatnonzero(visible))
         return int(_update_many(self._x, self._p, self.initialised, visible, z, variances, dx, dy, self.gate2,
                                 *self._prior(), self._out, self.observability_constrained, self._lin,
                                 self._nl, self.divided_difference, self.log_inverse_depth))
+
+    def _set_depth(self, i: int) -> None:
+        """Landmark ``i``'s inverse depth from its hypotheses (uncorrelated with the rest of the state): the
+        moments of the Gaussian sum; once one hypothesis holds ``depth_confidence`` of the weight, that hypothesis
+        (its mean and variance), and the landmark is confirmed."""
+        k = POSE_DIM + LANDMARK_DIM * i + 3
+        w = np.exp(self._logw[i] - self._logw[i].max())
+        w /= w.sum()
+        best = int(np.argmax(w))
+        if w[best] >= self.depth_confidence:
+            mean, var = float(self.depth_means[best]), float(self.depth_stds[best] ** 2)
+            self.confirmed[i] = True
+        else:
+            mean = float(w @ self.depth_means)
+            var = float(w @ (self.depth_stds**2 + (self.depth_means - mean) ** 2))
+        self._x[k] = mean
+        self._p[k, :] = 0.0
+        self._p[:, k] = 0.0
+        self._p[k, k] = var
+
+    def _weigh_depths(self, i: int, z: float, r: float) -> str:
+        """A bearing of a landmark whose depth is not yet confirmed: each hypothesis' weight is multiplied by the
+        bearing's likelihood under it, ``N(wrap(z - h_k); 0, H_k P_k H_k^T + r)`` (``h_k``, ``H_k``: the bearing and
+        its row at the hypothesis' mean; ``P_k``: the landmark's covariance with the hypothesis' variance on rho);
+        the state is not updated (module docstring). Rejected (weights unchanged) when no hypothesis passes the
+        gate."""
+        i0 = POSE_DIM + LANDMARK_DIM * i
+        x, p = self._x, self._p
+        th = x[2]
+        ct, st = math.cos(th), math.sin(th)
+        dx, dy = self.camera_offset
+        cx, cy = x[0] + dx * ct - dy * st, x[1] + dx * st + dy * ct
+        ex, ey = x[i0] - cx, x[i0 + 1] - cy
+        cp, sp = math.cos(x[i0 + 2]), math.sin(x[i0 + 2])
+        rho = self.depth_means
+        ddx, ddy = rho * ex + cp, rho * ey + sp
+        q = ddx * ddx + ddy * ddy
+        gx, gy = -ddy / q, ddx / q
+        h = np.stack([-rho * gx, -rho * gy, -rho * (gx * (-dx * st - dy * ct) + gy * (dx * ct - dy * st)) - 1.0,
+                      rho * gx, rho * gy, gx * (-sp) + gy * cp], axis=1)
+        idx = np.array([0, 1, 2, i0, i0 + 1, i0 + 2])
+        s = np.einsum("ka,ab,kb->k", h, p[np.ix_(idx, idx)], h) + r + (gx * ex + gy * ey) ** 2 * self.depth_stds**2
+        nu = np.asarray(wrap_angle(z - (np.arctan2(ddy, ddx) - th)))
+        nis = nu * nu / s
+        best = int(np.argmin(nis))
+        self.last_innovation = (float(nu[best]), float(s[best]), float(nis[best]))
+        if nis[best] > self.gate2:
+            return "rejected"
+        self._logw[i] += -0.5 * (nis + np.log(s))
+        self._set_depth(i)
+        return "updated"
 
     def _prior(self) -> tuple[float, float]:
         """The mean and variance of a new landmark's fourth entry (rho, or ln rho with ``log_inverse_depth``)."""
