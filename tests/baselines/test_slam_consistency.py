@@ -2,9 +2,10 @@
 30 seeded runs of 300 steps patrolling between the goal and the start, ``run_to_time_limit=True``).
 
 The default run checks the motion model against the simulator: the filter's prediction alone (fed the encoder
-increments, no bearing) is consistent with the base's wheel slip. The slow tests check it in every setting, and
-the target for the filter with its updates, which the measurements in docs/maths.md#ekf-slam-consistency show is not
-met yet (hence the strict xfail: it fails as soon as the target is reached, so that the mark is removed)."""
+increments, no bearing) is consistent with the base's wheel slip. The slow tests check it in every setting, the pose
+part of the target in the settings where docs/maths.md#ekf-slam-consistency measures it met, and the whole target
+for the filter with its updates, which those measurements show is not met yet (hence the strict xfail: it fails as
+soon as the target is reached, so that the mark is removed)."""
 
 from __future__ import annotations
 
@@ -44,17 +45,36 @@ def test_the_motion_model_is_consistent_in_every_setting(noise: float, planner: 
     assert r["prediction_inside"] >= 0.8, r["prediction_inside"]
 
 
+#: (slam_filter, odometry noise, planner) where the pose NEES is measured inside its band at >= 80 % of the steps
+#: (docs/maths.md#ekf-slam-consistency: 92, 98, 85, 88 and 83 %); the map NEES is not, anywhere.
+POSE_TARGET_MET = (("dd-ekf", 0.025, "go-to-goal"), ("gs-dd-ekf", 0.025, "go-to-goal"),
+                   ("dd-ekf", 0.025, "active-slam"), ("gs-dd-ekf", 0.025, "active-slam"),
+                   ("dd-ekf", 0.05, "active-slam"))
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("slam_filter, noise, planner", POSE_TARGET_MET)
+def test_the_pose_target_where_it_is_met(slam_filter: str, noise: float, planner: str) -> None:
+    """The pose part of the target: the pose NEES averaged over the 30 runs inside its 95 % band at >= 80 % of the
+    300 steps, with a median inside the band."""
+    r = consistency(planner, noise, slam_filter, SEEDS)
+    lo, hi = r["band"]
+    assert r["pose_inside"] >= 0.8, r["pose_inside"]
+    assert lo <= r["pose_median"] <= hi, r["pose_median"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("slam_filter", ["dd-ekf", "gs-dd-ekf"])
 @pytest.mark.xfail(strict=True, reason="measured (docs/maths.md#ekf-slam-consistency): no filter of SLAM_FILTERS "
                    "yet keeps the pose and map NEES inside their bands at 80 % of the steps under every planner and "
-                   "noise (dwa, the map under go-to-goal)")
-def test_the_target_in_every_setting() -> None:
+                   "noise (dwa and twice the noise for the pose, the map nearly everywhere)")
+def test_the_target_in_every_setting(slam_filter: str) -> None:
     """The target: the pose NEES (averaged over 30 runs) and the pooled map NEES inside their 95 % bands at >= 80 %
-    of the 300 steps, at half, once and twice the default odometry noise, under each planner, for the best filter
-    measured (``dd-ekf``)."""
+    of the 300 steps, at half, once and twice the default odometry noise, under each planner, for the two best
+    filters measured (``dd-ekf``, ``gs-dd-ekf``)."""
     missed = {}
     for noise, planner in itertools.product(NOISES, PLANNERS):
-        r = consistency(planner, noise, "dd-ekf", SEEDS)
+        r = consistency(planner, noise, slam_filter, SEEDS)
         if r["pose_inside"] < 0.8 or r["map_inside"] < 0.8:
             missed[noise, planner] = (r["pose_inside"], r["map_inside"])
     assert not missed, missed
