@@ -46,10 +46,10 @@ def test_the_motion_model_is_consistent_in_every_setting(noise: float, planner: 
 
 
 #: (slam_filter, odometry noise, planner) where the pose NEES is measured inside its band at >= 80 % of the steps
-#: (docs/maths.md#ekf-slam-consistency: 92, 98, 85, 88 and 83 %); the map NEES is not, anywhere.
-POSE_TARGET_MET = (("dd-ekf", 0.025, "go-to-goal"), ("gs-dd-ekf", 0.025, "go-to-goal"),
-                   ("dd-ekf", 0.025, "active-slam"), ("gs-dd-ekf", 0.025, "active-slam"),
-                   ("dd-ekf", 0.05, "active-slam"))
+#: (docs/maths.md#ekf-slam-consistency: 92, 98, 86, 85, 83 %; gs-dd-ekf at half the noise under active-slam, where
+#: the map NEES is inside too, is asserted below).
+POSE_TARGET_MET = (("dd-ekf", 0.025, "go-to-goal"), ("gs-dd-ekf", 0.025, "go-to-goal"), ("gs-dd-ekf", 0.025, "dwa"),
+                   ("dd-ekf", 0.025, "active-slam"), ("dd-ekf", 0.05, "active-slam"))
 
 
 @pytest.mark.slow
@@ -64,10 +64,23 @@ def test_the_pose_target_where_it_is_met(slam_filter: str, noise: float, planner
 
 
 @pytest.mark.slow
+def test_the_whole_target_where_it_is_met() -> None:
+    """The whole target in the one setting where it is measured met (docs/maths.md#ekf-slam-consistency:
+    ``gs-dd-ekf`` at half the default noise under ``active-slam``, pose 96 %, map 84 %): the pose NEES and the
+    pooled map NEES inside their 95 % bands at >= 80 % of the 300 steps, both medians inside their bands."""
+    r = consistency("active-slam", 0.025, "gs-dd-ekf", SEEDS)
+    lo, hi = r["band"]
+    assert r["pose_inside"] >= 0.8, r["pose_inside"]
+    assert r["map_inside"] >= 0.8, r["map_inside"]
+    assert lo <= r["pose_median"] <= hi, r["pose_median"]
+    assert 1.6 <= r["map_median"] <= 2.4, r["map_median"]  # 2 per landmark (measured 1.99)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("slam_filter", ["dd-ekf", "gs-dd-ekf"])
 @pytest.mark.xfail(strict=True, reason="measured (docs/maths.md#ekf-slam-consistency): no filter of SLAM_FILTERS "
                    "yet keeps the pose and map NEES inside their bands at 80 % of the steps under every planner and "
-                   "noise (dwa and twice the noise for the pose, the map nearly everywhere)")
+                   "noise (the pose at the default and twice the noise, the map in all settings but one)")
 def test_the_target_in_every_setting(slam_filter: str) -> None:
     """The target: the pose NEES (averaged over 30 runs) and the pooled map NEES inside their 95 % bands at >= 80 %
     of the 300 steps, at half, once and twice the default odometry noise, under each planner, for the two best

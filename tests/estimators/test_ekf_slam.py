@@ -446,15 +446,17 @@ def test_gaussian_sum_terms_and_their_moments_at_initialisation() -> None:
     assert np.count_nonzero(p[10]) == 1
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_gaussian_sum_moves_nothing_until_confirmed_and_confirms_the_term_holding_the_truth(seed: int) -> None:
+@pytest.mark.parametrize("seed, inflation", [(0, 1.0), (1, 1.0), (2, 2.0), (3, 2.0), (4, 1.5)])
+def test_gaussian_sum_moves_nothing_until_confirmed_and_confirms_the_term_holding_the_truth(seed: int,
+                                                                                            inflation: float) -> None:
     """Driving straight past a landmark 2.9 m away (exact odometry, 3 mrad bearings): until one term holds the
     confirming weight the bearings change only the landmark's inverse depth entry (its moments), never the pose
-    or the anchor; the confirmed term's two-sigma interval holds the true inverse depth, and from then on the
+    or the anchor; the confirmed term's two-sigma interval holds the true inverse depth, its variance is the term's
+    with the std times ``depth_inflation``, and from then on the
     bearings update the state as usual (the gate rejecting about 1 % of them)."""
     rng = np.random.default_rng(seed)
     ekf = EKFSLAM(1, B, camera_offset=OFFSET, wheel_noise=1e-6, wheel_noise_floor=1e-7, min_range=0.6,
-                  max_range=MAX_RANGE, depth_hypotheses=13, depth_confidence=0.999)
+                  max_range=MAX_RANGE, depth_hypotheses=13, depth_confidence=0.999, depth_inflation=inflation)
     pose = np.zeros(3)
     ekf.reset(pose, np.diag([1e-6, 1e-6, 1e-7]))
     point, r = np.array([2.5, 1.5]), 0.003**2
@@ -479,6 +481,7 @@ def test_gaussian_sum_moves_nothing_until_confirmed_and_confirms_the_term_holdin
             confirmed_at = k
             term = int(np.argmin(np.abs(ekf.depth_means - ekf.state[6])))
             assert ekf.state[6] == ekf.depth_means[term]
+            assert ekf.covariance[6, 6] == pytest.approx((inflation * ekf.depth_stds[term]) ** 2, rel=1e-12)
             assert abs(true_rho - ekf.depth_means[term]) <= 2 * ekf.depth_stds[term], (true_rho, term)
         elif was and outcome == "updated":
             assert not np.array_equal(ekf.state[:3], before_x[:3])
@@ -496,3 +499,5 @@ def test_gaussian_sum_arguments() -> None:
         EKFSLAM(2, B, max_range=5.0, depth_hypotheses=5, log_inverse_depth=True)
     with pytest.raises(ValueError, match="depth_confidence must be in"):
         EKFSLAM(2, B, max_range=5.0, depth_hypotheses=5, depth_confidence=1.0)
+    with pytest.raises(ValueError, match="depth_inflation must be >= 1, got 0.5"):
+        EKFSLAM(2, B, max_range=5.0, depth_hypotheses=5, depth_inflation=0.5)

@@ -38,7 +38,7 @@ from vsenvs.sim import Simulation
 from vsenvs.sim.diffdrive import DiffDriveRobot
 
 __all__ = ["ActiveSLAMEnv", "ROBOTS", "LANDMARK_COLOURS", "UNSEEN_STD", "SLAM_FILTERS", "DEPTH_HYPOTHESES",
-           "DEPTH_CONFIDENCE"]
+           "DEPTH_CONFIDENCE", "DEPTH_INFLATION"]
 
 #: The robot of this environment: the differential-drive base.
 ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
@@ -52,9 +52,11 @@ ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
 #: weighted by its bearings, until one of the sum's terms holds ``DEPTH_CONFIDENCE`` of the weight).
 SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf", "log-dd-ekf", "gs-dd-ekf")
 #: ``"gs-dd-ekf"``: the number of terms of the Gaussian sum over [min_range, max_range] (neighbours two sigma apart,
-#: each of std 9.7 % of its inverse depth for the default range 0.6-5 m) and the weight that confirms one.
+#: each of std 9.7 % of its inverse depth for the default range 0.6-5 m), the weight that confirms one and the
+#: factor on the confirmed term's std (vsenvs.estimators.ekf_slam).
 DEPTH_HYPOTHESES = 13
 DEPTH_CONFIDENCE = 0.999
+DEPTH_INFLATION = 2.0
 
 #: Standard deviation (m) that info["estimate_covariance"] gives to a landmark not yet seen.
 UNSEEN_STD = 1000.0
@@ -349,7 +351,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                            divided_difference=self.slam_filter in ("dd-ekf", "log-dd-ekf", "gs-dd-ekf"),
                            log_inverse_depth=self.slam_filter == "log-dd-ekf",
                            depth_hypotheses=DEPTH_HYPOTHESES if self.slam_filter == "gs-dd-ekf" else 0,
-                           depth_confidence=DEPTH_CONFIDENCE,
+                           depth_confidence=DEPTH_CONFIDENCE, depth_inflation=DEPTH_INFLATION,
                            max_range=self.max_range if self.slam_filter in ("log-dd-ekf", "gs-dd-ekf") else None)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)

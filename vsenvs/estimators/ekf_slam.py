@@ -106,8 +106,12 @@ share all else. Each later bearing multiplies term k's weight by its likelihood 
 innovation and its variance at ``rho_k``, with ``sigma_k^2`` on rho) and updates nothing else: the bearings of an
 unconfirmed landmark are not used for the pose or the map (no information is counted twice; some is discarded).
 Meanwhile the state holds the moment-matched sum in the rho entry (for the Euclidean map). Once one term holds
-``depth_confidence`` of the weight, that term's Gaussian replaces the sum and the landmark is *confirmed*: its
-bearings are processed by the usual update from then on. A bearing that no term admits through the gate is
+``depth_confidence`` of the weight, that term's Gaussian, its std multiplied by ``depth_inflation``, replaces the
+sum and the landmark is *confirmed*: its bearings are processed by the usual update from then on. The inflation
+stands for what the sum does not model: the term was chosen by bearings taken from the estimated poses, so its
+error is correlated with the pose error, while it enters the state uncorrelated (measured in
+docs/maths.md#ekf-slam-consistency: with the true depth drawn from the term's Gaussian instead, the pose NEES is
+consistent; with the chosen term, not). A bearing that no term admits through the gate is
 rejected.
 """
 
@@ -598,6 +602,7 @@ class EKFSLAM:
             ``[min_range, max_range]`` and the delayed use of each landmark until one term is confirmed (module
             docstring); needs ``max_range``, not with ``log_inverse_depth``.
         depth_confidence: the weight at which a term of the Gaussian sum is confirmed (in (0.5, 1)).
+        depth_inflation: the confirmed term's std is multiplied by this (>= 1; module docstring).
 
     Attributes:
         state: (3 + 4N,) internal state (module docstring); covariance: (3 + 4N, 3 + 4N).
@@ -612,7 +617,7 @@ class EKFSLAM:
                  gate_probability: float = 0.99, min_range: float = 0.6,
                  observability_constrained: bool = False, divided_difference: bool = False,
                  log_inverse_depth: bool = False, max_range: float | None = None, depth_hypotheses: int = 0,
-                 depth_confidence: float = 0.95) -> None:
+                 depth_confidence: float = 0.95, depth_inflation: float = 1.0) -> None:
         if isinstance(n_landmarks, bool) or not isinstance(n_landmarks, (int, np.integer)) or n_landmarks < 1:
             raise ValueError(f"n_landmarks must be a positive integer, got {n_landmarks!r}")
         self.n_landmarks = int(n_landmarks)
@@ -655,6 +660,9 @@ class EKFSLAM:
         if not 0.5 < conf < 1.0:
             raise ValueError(f"depth_confidence must be in (0.5, 1), got {depth_confidence!r}")
         self.depth_confidence = conf
+        if not float(depth_inflation) >= 1.0:
+            raise ValueError(f"depth_inflation must be >= 1, got {depth_inflation!r}")
+        self.depth_inflation = float(depth_inflation)
         if self.depth_hypotheses:
             if self.log_inverse_depth or self.max_range is None or self.max_range <= self.min_range:
                 raise ValueError(f"depth_hypotheses > 0 needs max_range > min_range ({self.min_range!r}) and "
@@ -780,13 +788,13 @@ class EKFSLAM:
     def _set_depth(self, i: int) -> None:
         """Landmark ``i``'s inverse depth from its hypotheses (uncorrelated with the rest of the state): the
         moments of the Gaussian sum; once one hypothesis holds ``depth_confidence`` of the weight, that hypothesis
-        (its mean and variance), and the landmark is confirmed."""
+        (its mean, its std times ``depth_inflation``), and the landmark is confirmed."""
         k = POSE_DIM + LANDMARK_DIM * i + 3
         w = np.exp(self._logw[i] - self._logw[i].max())
         w /= w.sum()
         best = int(np.argmax(w))
         if w[best] >= self.depth_confidence:
-            mean, var = float(self.depth_means[best]), float(self.depth_stds[best] ** 2)
+            mean, var = float(self.depth_means[best]), float((self.depth_inflation * self.depth_stds[best]) ** 2)
             self.confirmed[i] = True
         else:
             mean = float(w @ self.depth_means)
