@@ -89,6 +89,14 @@ def hybrid_features(cP: np.ndarray, cdRc: np.ndarray) -> np.ndarray:
     return np.concatenate([cP[:2] / cP[2], [np.log(cP[2])], theta_u(cdRc)])
 
 
+
+def _reference_rows(x: float, y: float, Z: float) -> np.ndarray:
+    """The two rows (2, 6) of :func:`vsenvs.features.point_interaction` of the one reference point."""
+    L_xy = point_interaction(x, y, Z)
+    if L_xy.shape != (2, 6):
+        raise ValueError(f"x, y and Z must be scalars (one reference point), got {L_xy.shape[0] // 2} points")
+    return L_xy
+
 def hybrid_interaction(x: float, y: float, Z: float, cdRc: np.ndarray) -> np.ndarray:
     """(6, 6) interaction matrix of ``s = (x, y, log Z, theta u)`` (theta u of ``cdRc``), twist in the current frame.
 
@@ -101,9 +109,7 @@ def hybrid_interaction(x: float, y: float, Z: float, cdRc: np.ndarray) -> np.nda
         cdRc: (3, 3) rotation of the current camera in the desired camera frame.
     """
     cdRc = check_rotation("cdRc", cdRc)
-    L_xy = point_interaction(x, y, Z)
-    if L_xy.shape != (2, 6):
-        raise ValueError(f"x, y and Z must be scalars (one reference point), got {L_xy.shape[0] // 2} points")
+    L_xy = _reference_rows(x, y, Z)
     return np.vstack([L_xy, log_depth_interaction(x, y, Z), thetau_interaction(theta_u(cdRc), "cdRc")])
 
 
@@ -134,7 +140,5 @@ def ctc_interaction(x: float, y: float, Z: float, cdRc: np.ndarray) -> np.ndarra
         cdRc: (3, 3) rotation of the current camera in the desired camera frame.
     """
     cdRc = check_rotation("cdRc", cdRc)
-    L_xy = point_interaction(x, y, Z)
-    if L_xy.shape != (2, 6):
-        raise ValueError(f"x, y and Z must be scalars (one reference point), got {L_xy.shape[0] // 2} points")
+    L_xy = _reference_rows(x, y, Z)
     return np.vstack([cdtc_interaction(cdRc), L_xy, thetau_interaction(theta_u(cdRc), "cdRc")[2:]])
