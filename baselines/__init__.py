@@ -14,6 +14,11 @@ Baselines (name: law; environments; when it is an oracle):
 
 * ``ibvs``: ``u = -lambda L^+ e`` with L(s), L(s*) or their mean, depths estimated / true / desired / constant;
   IBVSReach, ActiveIBVS; oracle with ``depth="true"``.
+* ``ibvs-pi``: ``u = -lambda L^+ e - L^+ I_k``, ``I_{k+1} = I_k + mu e_k`` (zero steady-state error at a constant
+  target velocity); the reach environments (IBVSTrack); oracle with ``depth="true"``.
+* ``ibvs-feedforward``: ``u = -lambda L^+ e - L^+ de/dt-hat``, ``de/dt-hat`` from a constant-velocity Kalman filter of
+  the error or the true target velocity; the reach environments (IBVSTrack); oracle with ``depth="true"`` or
+  ``velocity=true``.
 * ``pbvs``: theta-u + translation from the true pose or ``cv2.solvePnP``; IBVSReach, ActiveIBVS (and
   PhotometricServo, true pose only); oracle with ``pose="true"`` (the default).
 * ``hybrid-vs``: 2 1/2 D visual servoing, ``u = -lambda L^-1 e`` on s = (x, y, log Z, theta u) of the target's
@@ -50,7 +55,14 @@ from baselines.active import ActiveSfMPolicy, ConstantVelocityPolicy, RandomPoli
 from baselines.dense import ActiveDensePolicy
 from baselines.mobile import MobileIBVSPolicy
 from baselines.photometric import PhotometricVSPolicy
-from baselines.servo import HybridVSPolicy, IBVSActivePolicy, IBVSPolicy, PBVSPolicy
+from baselines.servo import (
+    HybridVSPolicy,
+    IBVSActivePolicy,
+    IBVSFeedforwardPolicy,
+    IBVSPIPolicy,
+    IBVSPolicy,
+    PBVSPolicy,
+)
 from baselines.slam import ActiveSLAMPolicy, DWAPolicy, GoToGoalPolicy
 from baselines.spec import format_spec, parse_spec
 from vsenvs.registry import ENVS
@@ -70,7 +82,8 @@ __all__ = [
 
 _CLASSES: dict[str, type[BaselinePolicy]] = {
     cls.name: cls
-    for cls in (IBVSPolicy, PBVSPolicy, HybridVSPolicy, IBVSActivePolicy, ActiveSfMPolicy, ConstantVelocityPolicy,
+    for cls in (IBVSPolicy, IBVSPIPolicy, IBVSFeedforwardPolicy, PBVSPolicy, HybridVSPolicy,
+                IBVSActivePolicy, ActiveSfMPolicy, ConstantVelocityPolicy,
                 VIExcitationPolicy, MobileIBVSPolicy, ActiveDensePolicy, GoToGoalPolicy, DWAPolicy, ActiveSLAMPolicy,
                 PhotometricVSPolicy, RandomPolicy)
 }

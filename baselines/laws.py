@@ -14,7 +14,11 @@ of docs/maths.md:
   (:func:`large_projection_operator`, :func:`blended_projection_operator`), the second-order law on
   ``nu = ||e||`` (:func:`norm_second_order_acceleration`), the classical second-order law it switches to near
   convergence (:func:`classical_second_order_acceleration`), and the alignment residual ``delta`` that decides the
-  switch (:func:`alignment_residual`, :func:`alignment_gradient`).
+  switch (:func:`alignment_residual`, :func:`alignment_gradient`);
+* docs/maths.md#moving-target: target tracking, the PI law (:func:`integral_update`, :func:`pi_velocity`) and the
+  feed-forward law (:func:`feedforward_velocity`) on the target's image velocity estimated by a constant-velocity
+  Kalman filter (:func:`cv_kalman_init`, :func:`cv_kalman_predict`, :func:`cv_kalman_update`) or given by the true
+  target velocity (:func:`target_image_velocity`).
 
 Every function validates its input and raises ``ValueError`` naming the argument.
 """
@@ -65,6 +69,13 @@ __all__ = [
     "classical_second_order_acceleration",
     "alignment_residual",
     "alignment_gradient",
+    "integral_update",
+    "pi_velocity",
+    "feedforward_velocity",
+    "target_image_velocity",
+    "cv_kalman_init",
+    "cv_kalman_predict",
+    "cv_kalman_update",
 ]
 
 PINV_THRESHOLD = 1e-6
@@ -643,3 +654,132 @@ def alignment_gradient(e: np.ndarray, e_dot: np.ndarray, J: np.ndarray) -> np.nd
     if nd < _TINY:
         return np.zeros(J.shape[1])
     return J.T @ delta / nd
+
+
+# ---------------------------------------------------------------------------------------------- moving target
+def integral_update(integral: np.ndarray, e: np.ndarray, mu: float) -> np.ndarray:
+    """The PI law's integral ``I_{k+1} = I_k + mu e_k`` (docs/maths.md#moving-target).
+
+    Args:
+        integral: (m,) I_k, in the units of e per second.
+        e: (m,) task error e_k.
+        mu: integral gain per step (1/s; ``mu = k_i dt`` for a continuous gain k_i in 1/s^2).
+    """
+    integral = as_array("integral", integral)
+    e = as_array("e", e, integral.shape)
+    return integral + check_nonnegative("mu", mu) * e
+
+
+def pi_velocity(L: np.ndarray, e: np.ndarray, integral: np.ndarray, gain: float | Sequence[float] | AdaptiveGain,
+                threshold: float = PINV_THRESHOLD) -> np.ndarray:
+    """PI visual servoing ``u = -lambda L^+ e - L^+ I_k`` (Chaumette & Hutchinson 2007, target tracking): with a
+    constant target image velocity ``de/dt`` the integral converges to it and the steady-state error to zero.
+
+    Args:
+        L: (m, 6) interaction matrix L-hat.
+        e: (m,) task error s - s*.
+        integral: (m,) I_k (:func:`integral_update`).
+        gain: lambda (1/s), or the adaptive gain of :func:`make_gain`.
+        threshold: relative pseudo-inverse threshold.
+
+    Returns:
+        (6,) camera twist.
+    """
+    L = _matrix("L", L)
+    integral = as_array("integral", integral, (L.shape[0],))
+    return ibvs_velocity(L, e, gain, threshold) - pinv(L, threshold) @ integral
+
+
+def feedforward_velocity(L: np.ndarray, e: np.ndarray, de_dt: np.ndarray, gain: float | Sequence[float] | AdaptiveGain,
+                         threshold: float = PINV_THRESHOLD) -> np.ndarray:
+    """IBVS with the target's motion fed forward: ``u = -lambda L^+ e - L^+ de/dt-hat`` (Chaumette & Hutchinson
+    2007, target tracking); with ``de/dt-hat`` exact, ``e_dot = -lambda e`` as for a static target.
+
+    Args:
+        L: (m, 6) interaction matrix L-hat.
+        e: (m,) task error s - s*.
+        de_dt: (m,) the error's rate due to the target's motion (1/s).
+        gain: lambda (1/s), or the adaptive gain of :func:`make_gain`.
+        threshold: relative pseudo-inverse threshold.
+
+    Returns:
+        (6,) camera twist.
+    """
+    L = _matrix("L", L)
+    de_dt = as_array("de_dt", de_dt, (L.shape[0],))
+    return ibvs_velocity(L, e, gain, threshold) - pinv(L, threshold) @ de_dt
+
+
+def target_image_velocity(x: np.ndarray, y: np.ndarray, Z: np.ndarray, cV: np.ndarray) -> np.ndarray:
+    """``de/dt`` (2N,) of N image points of a target translating with velocity cV (3,) (m/s, expressed in the camera
+    frame) seen by a camera at rest: ``(x_dot, y_dot) = ((V_x - x V_z) / Z, (V_y - y V_z) / Z)``, i.e.
+    ``-L_v(x, y, Z) cV`` with L_v the translational columns of the point interaction matrix (docs/maths.md#ibvs).
+
+    Args:
+        x, y: (N,) normalized coordinates.
+        Z: (N,) depths (m, > 0).
+        cV: (3,) the target's velocity in the camera frame (m/s).
+    """
+    cV = as_array("cV", cV, (3,))
+    return -point_interaction(x, y, Z)[:, :3] @ cV
+
+
+def cv_kalman_init(e: np.ndarray, r: float, rate_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """Initial state of the constant-velocity Kalman filter of :func:`cv_kalman_predict`: ``x = (e, 0)`` (2, m) and
+    the covariance ``P = diag(r, rate_std^2)`` (2, 2), shared by the m independent components.
+
+    Args:
+        e: (m,) the first measured error.
+        r: measurement variance (normalized coordinates^2, > 0).
+        rate_std: prior standard deviation of the target's image velocity (1/s, > 0).
+    """
+    e = as_array("e", e, (None,))
+    x = np.vstack([e, np.zeros_like(e)])
+    return x, np.diag([check_positive("r", r), check_positive("rate_std", rate_std) ** 2])
+
+
+def cv_kalman_predict(x: np.ndarray, P: np.ndarray, u: np.ndarray, dt: float, q: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Prediction of the constant-velocity Kalman filter of the image error (docs/maths.md#moving-target).
+
+    Each of the m components of the error has the state ``(e_i, b_i)``, b_i = de_i/dt due to the target; the model
+    ``e_{k+1} = e_k + dt (u_k + b_k)``, ``b_{k+1} = b_k + w_k`` with u_k = (L_e v_c)_i the camera's part of the rate and
+    w the continuous white-noise-acceleration process noise of spectral density q
+    (``Q = q [[dt^3/3, dt^2/2], [dt^2/2, dt]]``, Bar-Shalom, Li & Kirubarajan 2001, section 6.2.2). The components
+    share F, Q and H, hence one covariance P.
+
+    Args:
+        x: (2, m) state (errors, rates).
+        P: (2, 2) covariance.
+        u: (m,) the camera's contribution L_e v_c to de/dt over the step (1/s).
+        dt: step (s, > 0).
+        q: process noise spectral density (1/s^3, >= 0).
+    """
+    x = as_array("x", x, (2, None))
+    P = as_array("P", P, (2, 2))
+    u = as_array("u", u, (x.shape[1],))
+    dt = check_positive("dt", dt)
+    q = check_nonnegative("q", q)
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Q = q * np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
+    x_new = F @ x
+    x_new[0] += dt * u
+    return x_new, F @ P @ F.T + Q
+
+
+def cv_kalman_update(x: np.ndarray, P: np.ndarray, z: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Update of the filter of :func:`cv_kalman_predict` with the measured error z (m,) of variance r (``H = [1,
+    0]``; Kalman 1960), the covariance in Joseph form.
+
+    Returns:
+        the updated (x (2, m), P (2, 2)).
+    """
+    x = as_array("x", x, (2, None))
+    P = as_array("P", P, (2, 2))
+    z = as_array("z", z, (x.shape[1],))
+    r = check_positive("r", r)
+    S = P[0, 0] + r
+    K = P[:, 0] / S
+    x_new = x + np.outer(K, z - x[0])
+    IKH = np.eye(2) - np.outer(K, [1.0, 0.0])
+    return x_new, IKH @ P @ IKH.T + r * np.outer(K, K)

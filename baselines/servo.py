@@ -1,6 +1,7 @@
-"""Visual-servoing baselines for the reach environments: ``ibvs``, ``pbvs``, ``hybrid-vs`` and ``ibvs-active``.
+"""Visual-servoing baselines for the reach environments: ``ibvs``, ``ibvs-pi``, ``ibvs-feedforward``, ``pbvs``,
+``hybrid-vs`` and ``ibvs-active``.
 
-All four read the stacked normalized image points ``s = (x1, y1, ..., xN, yN)`` and their desired values ``s*``
+All of them read the stacked normalized image points ``s = (x1, y1, ..., xN, yN)`` and their desired values ``s*``
 from ``info["features"]`` and ``info["desired_features"]`` and command a camera twist (camera frame, linear first).
 """
 
@@ -19,7 +20,8 @@ from vsenvs._checks import as_array, check_choice, check_nonnegative, check_posi
 from vsenvs.features import point_interaction
 from vsenvs.geometry import check_pose, exp_so3, homogeneous, log_so3
 
-__all__ = ["IBVSPolicy", "PBVSPolicy", "HybridVSPolicy", "IBVSActivePolicy", "PnPPose", "DEPTH_SOURCES", "POSE_SOURCES",
+__all__ = ["IBVSPolicy", "IBVSPIPolicy", "IBVSFeedforwardPolicy", "PBVSPolicy", "HybridVSPolicy",
+           "IBVSActivePolicy", "PnPPose", "DEPTH_SOURCES", "POSE_SOURCES",
            "PointTask"]
 
 DEPTH_SOURCES: tuple[str, ...] = ("estimated", "true", "desired", "constant")
@@ -467,3 +469,117 @@ class IBVSActivePolicy(BaselinePolicy):
             q_w = self._secondary(e, e_dot, L, q_dot)
             q_ddot = laws.norm_second_order_acceleration(e, e_dot, L, L_dot, q_dot, q_w, self.kp, self.kv)
         return q_dot + self.dt * q_ddot
+
+
+class IBVSPIPolicy(BaselinePolicy):
+    """``ibvs-pi``: PI visual servoing ``u = -lambda L-hat^+ e - L-hat^+ I_k``, ``I_{k+1} = I_k + mu e_k``
+    (docs/maths.md#moving-target): no steady-state error at a constant target velocity.
+
+    Args:
+        interaction, depth, constant_depth: the interaction matrix and its depths (see :class:`PointTask`).
+        gain: lambda (1/s; default 1.0), or ViSP's adaptive gain ``(l0, linf, slope0)``.
+        integral_gain: k_i (1/s^2; default 0.5, the damping ratio 0.71 at lambda = 1); ``mu = k_i dt`` per step.
+    """
+
+    name = "ibvs-pi"
+    kinds = ("reach",)
+
+    def __init__(self, env: Any, interaction: str = "current", depth: str | None = None,
+                 gain: float | Sequence[float] = 1.0, integral_gain: float = 0.5,
+                 constant_depth: float | None = None) -> None:
+        super().__init__(env, **self.non_default(locals()))
+        self.task = PointTask(interaction, depth, constant_depth)
+        self.gain = laws.make_gain(gain)
+        self.integral_gain = check_nonnegative("integral_gain", integral_gain)
+        self.oracle = self.task.oracle
+        self._integral: np.ndarray | None = None
+
+    def _reset_state(self) -> None:
+        self._integral = None
+
+    def twist(self, info: Mapping[str, Any]) -> np.ndarray:
+        e, L, _ = self.task.matrices(info)
+        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(L))):
+            return np.zeros(6)
+        if self._integral is None or self._integral.shape != e.shape:
+            self._integral = np.zeros_like(e)
+        u = laws.pi_velocity(L, e, self._integral, self.gain)
+        self._integral = laws.integral_update(self._integral, e, self.integral_gain * self.dt)
+        return u
+
+
+class IBVSFeedforwardPolicy(BaselinePolicy):
+    """``ibvs-feedforward``: IBVS with the target's image velocity fed forward, ``u = -lambda L-hat^+ e - L-hat^+
+    de/dt-hat`` (docs/maths.md#moving-target); ``de/dt-hat`` from a constant-velocity Kalman filter of the error, or
+    the true target velocity (``velocity=True``, an oracle).
+
+    The filter (:func:`baselines.laws.cv_kalman_predict`) predicts each error component with the camera's part
+    ``L-hat v_c`` of its rate (v_c the twist applied over the last step, ``info["camera_velocity"]``) plus the
+    target's, and corrects with the measured error: the innovation is ``e_k - e_{k-1}-hat - dt (L-hat v_c +
+    de/dt-hat)``, the finite difference ``(e_k - e_{k-1})/dt - L-hat v_c`` of the tutorial with a filtered previous
+    error (differencing two noisy measurements would make the measurement noise of successive steps correlated).
+
+    Args:
+        interaction, depth, constant_depth: the interaction matrix and its depths (see :class:`PointTask`).
+        gain: lambda (1/s; default 1.0), or ViSP's adaptive gain ``(l0, linf, slope0)``.
+        velocity: True reads the target's true velocity ``info["target_velocity_camera"]`` (an oracle):
+            ``de/dt = -L_v(s, Z) cV`` (:func:`baselines.laws.target_image_velocity`).
+        process_noise: the filter's white-noise-acceleration spectral density q (1/s^3; default 1e-3).
+        measurement_noise: the measured error's standard deviation (normalized coordinates); default the
+            environment's ``pixel_noise / fx``, at least 1e-4.
+        rate_std: prior standard deviation of the target's image velocity (1/s; default 0.1).
+    """
+
+    name = "ibvs-feedforward"
+    kinds = ("reach",)
+
+    def __init__(self, env: Any, interaction: str = "current", depth: str | None = None,
+                 gain: float | Sequence[float] = 1.0, velocity: bool = False, process_noise: float = 1e-3,
+                 measurement_noise: float | None = None, rate_std: float = 0.1,
+                 constant_depth: float | None = None) -> None:
+        super().__init__(env, **self.non_default(locals()))
+        self.task = PointTask(interaction, depth, constant_depth)
+        self.gain = laws.make_gain(gain)
+        if not isinstance(velocity, (bool, np.bool_)):
+            raise ValueError(f"velocity must be True or False, got {velocity!r}")
+        self.velocity = bool(velocity)
+        self.process_noise = check_nonnegative("process_noise", process_noise)
+        if measurement_noise is None:
+            measurement_noise = max(float(getattr(self.base, "pixel_noise", 0.0)) / float(self.base.camera.fx), 1e-4)
+        self.measurement_noise = check_positive("measurement_noise", measurement_noise)
+        self.rate_std = check_positive("rate_std", rate_std)
+        self.oracle = self.task.oracle or self.velocity
+        self._x: np.ndarray | None = None
+        self._P: np.ndarray | None = None
+        self._u: np.ndarray | None = None
+
+    def _reset_state(self) -> None:
+        self._x = self._P = self._u = None
+
+    def rate(self, info: Mapping[str, Any], e: np.ndarray, L: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """``de/dt-hat`` (m,): the filter's estimate after this step's measurement, or the oracle's."""
+        if self.velocity:
+            cV = self._read(info, "target_velocity_camera", (3,))
+            Z, _ = self.task.depths(info, s.size // 2)
+            return laws.target_image_velocity(s[0::2], s[1::2], Z, cV)
+        r = self.measurement_noise ** 2
+        if self._x is None or self._x.shape[1] != e.size:
+            self._x, self._P = laws.cv_kalman_init(e, r, self.rate_std)
+        else:
+            v_c = self._read(info, "camera_velocity", (6,))
+            self._x, self._P = laws.cv_kalman_predict(self._x, self._P, self._u @ v_c, self.dt, self.process_noise)
+            self._x, self._P = laws.cv_kalman_update(self._x, self._P, e, r)
+        self._u = L  # the interaction matrix of this step, for the next prediction
+        return self._x[1].copy()
+
+    @property
+    def filter_state(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The Kalman filter's ``(x (2, m), P (2, 2))`` after the last step (None before the first, or with
+        ``velocity=True``)."""
+        return None if self._x is None else (self._x.copy(), self._P.copy())
+
+    def twist(self, info: Mapping[str, Any]) -> np.ndarray:
+        e, L, s = self.task.matrices(info)
+        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(L))):
+            return np.zeros(6)
+        return laws.feedforward_velocity(L, e, self.rate(info, e, L, s), self.gain)
