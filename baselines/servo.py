@@ -527,7 +527,8 @@ class IBVSFeedforwardPolicy(BaselinePolicy):
         process_noise: the filter's white-noise-acceleration spectral density q (1/s^3; default 1e-3).
         measurement_noise: the measured error's standard deviation (normalized coordinates); default the
             environment's ``pixel_noise / fx``, at least 1e-4.
-        rate_std: prior standard deviation of the target's image velocity (1/s; default 0.1).
+        rate_std: prior standard deviation of each component of the target's image velocity (1/s; default 0.03, the
+            root mean square of IBVSTrack's drawn constant velocities at 0.5 m: sqrt(E[V^2] / 2) / Z).
     """
 
     name = "ibvs-feedforward"
@@ -535,7 +536,7 @@ class IBVSFeedforwardPolicy(BaselinePolicy):
 
     def __init__(self, env: Any, interaction: str = "current", depth: str | None = None,
                  gain: float | Sequence[float] = 1.0, velocity: bool = False, process_noise: float = 1e-3,
-                 measurement_noise: float | None = None, rate_std: float = 0.1,
+                 measurement_noise: float | None = None, rate_std: float = 0.03,
                  constant_depth: float | None = None) -> None:
         super().__init__(env, **self.non_default(locals()))
         self.task = PointTask(interaction, depth, constant_depth)

@@ -84,11 +84,13 @@ def test_success_is_decided_at_the_time_limit_from_the_last_second():
 def test_losing_the_target_terminates():
     env = gym.make(ID, robot="free")
     env.reset(seed=0, options={"target_velocity": [0.05, 0.0]})
-    for k in range(250):
+    steps = 0
+    while True:
         _, _, terminated, truncated, info = env.step(np.zeros(6, dtype=np.float32))
+        steps += 1
         if terminated or truncated:
             break
-    assert terminated and not truncated and not info["visible"] and not info["is_success"] and k < 249
+    assert terminated and not truncated and not info["visible"] and not info["is_success"] and steps < 250
     env.close()
 
 
