@@ -82,8 +82,8 @@ __all__ = [
 
 _CLASSES: dict[str, type[BaselinePolicy]] = {
     cls.name: cls
-    for cls in (IBVSPolicy, IBVSPIPolicy, IBVSFeedforwardPolicy, PBVSPolicy, HybridVSPolicy,
-                IBVSActivePolicy, ActiveSfMPolicy, ConstantVelocityPolicy,
+    for cls in (IBVSPolicy, PBVSPolicy, HybridVSPolicy, IBVSActivePolicy, IBVSPIPolicy, IBVSFeedforwardPolicy,
+                ActiveSfMPolicy, ConstantVelocityPolicy,
                 VIExcitationPolicy, MobileIBVSPolicy, ActiveDensePolicy, GoToGoalPolicy, DWAPolicy, ActiveSLAMPolicy,
                 PhotometricVSPolicy, RandomPolicy)
 }

@@ -171,8 +171,8 @@ def test_spec_round_trip_and_environments(reach) -> None:
     assert make_baseline(policy.spec, reach).spec == policy.spec
     assert make_baseline("hybrid-vs", reach).spec == "hybrid-vs"
     assert HybridVSPolicy.supported_envs == ids_of_kind("reach")
-    assert set(HybridVSPolicy.supported_envs) == {"vsenvs/IBVSReach-v0", "vsenvs/ActiveIBVS-v0",
-                                                  "vsenvs/IBVSReach-v1", "vsenvs/ActiveIBVS-v1"}
+    assert set(HybridVSPolicy.supported_envs) == {"vsenvs/IBVSReach-v0", "vsenvs/ActiveIBVS-v0", "vsenvs/IBVSTrack-v0",
+                                                  "vsenvs/IBVSReach-v1", "vsenvs/ActiveIBVS-v1", "vsenvs/IBVSTrack-v1"}
 
 
 @pytest.mark.parametrize("kwargs, needle", [
