@@ -145,3 +145,20 @@ def test_bad_input_raises_naming_the_argument():
     with pytest.raises(ValueError, match=r"options\['target_motion'\]"):
         env.reset(seed=0, options={"target_motion": "circle"})
     env.close()
+
+
+@pytest.mark.parametrize("renderer", ["pybullet", "raycast"])
+def test_the_rendered_markers_follow_the_target(renderer):
+    """measurement="image": the markers detected in the rendered image move with the target (0.03 m/s for 0.8 s at
+    0.5 m: 0.048 in x), within the detection error of a static target."""
+    env = gym.make(ID, robot="free", measurement="image", renderer=renderer)
+    base = env.unwrapped
+    _, info = env.reset(seed=0, options={"target_velocity": [0.03, 0.0]})
+    first = info["features"].copy()
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.zeros(6, dtype=np.float32))
+    cMo = info["cMo"]
+    cP = (cMo[:3, :3] @ base.model_points.T).T + cMo[:3, 3]
+    assert np.allclose(info["features"], (cP[:, :2] / cP[:, 2:]).reshape(-1), atol=0.01)
+    assert np.allclose(info["features"][0::2] - first[0::2], 0.03 * 0.8 / 0.5, atol=0.01)
+    env.close()
