@@ -178,6 +178,7 @@ MAKERS: dict[str, Callable] = {
     "vsenvs/PlaneStructure-v0": plane_structure,
     "vsenvs/IBVSReach-v0": reach,
     "vsenvs/ActiveIBVS-v0": reach,
+    "vsenvs/IBVSTrack-v0": reach,  # its motion options: tests/envs/test_ibvs_track.py
     "vsenvs/VisualInertialCalib-v0": visual_inertial,
     "vsenvs/MobileServo-v0": mobile_servo,
     "vsenvs/DenseDepth-v0": dense,
