@@ -28,7 +28,8 @@ from vsenvs.registry import env_spec, ids_of_version
 LAW = {"PointDepth": "active-sfm", "SphereRadius": "active-sfm", "CylinderRadius": "active-sfm",
        "PlaneStructure": "active-sfm", "IBVSReach": "pbvs:pose=estimated", "ActiveIBVS": "ibvs-active",
        "VisualInertialCalib": "vi-excitation", "MobileServo": "mobile-ibvs:depth=true", "DenseDepth": "active-dense",
-       "ActiveSLAM": "go-to-goal", "PhotometricServo": "photometric-vs"}
+       "ActiveSLAM": "go-to-goal", "PhotometricServo": "photometric-vs",
+       "IBVSTrack": "ibvs-feedforward:depth=true,velocity=true"}
 
 #: How far an episode is from success, in tolerances (< 1 on every condition the success needs: success once held).
 PROGRESS: dict[str, Callable[[Any, dict], float]] = {
