@@ -745,7 +745,7 @@ def cv_kalman_predict(x: np.ndarray, P: np.ndarray, u: np.ndarray, dt: float, q:
     Each of the m components of the error has the state ``(e_i, b_i)``, b_i = de_i/dt due to the target; the model
     ``e_{k+1} = e_k + dt (u_k + b_k)``, ``b_{k+1} = b_k + w_k`` with u_k = (L_e v_c)_i the camera's part of the rate and
     w the continuous white-noise-acceleration process noise of spectral density q
-    (``Q = q [[dt^3/3, dt^2/2], [dt^2/2, dt]]``, Bar-Shalom, Li & Kirubarajan 2001, section 6.2.2). The components
+    (``Q = q [[dt^3/3, dt^2/2], [dt^2/2, dt]]``, Bar-Shalom, Li & Kirubarajan 2001). The components
     share F, Q and H, hence one covariance P.
 
     Args:
