@@ -163,11 +163,12 @@ def test_config_file_grid(tmp_path):
     pairs = {(t.env_id, t.algo) for t in plan.trials}
     from vsenvs.registry import ids_of_version
 
-    assert {e for e, _ in pairs} == set(ids_of_version(0))
+    # the eleven v0 environments of the committed run (every v0 id but the later IBVSTrack-v0)
+    assert {e for e, _ in pairs} == set(ids_of_version(0)) - {"vsenvs/IBVSTrack-v0"}
     assert {p for p in pairs if p[1] != "ppo"} == {("vsenvs/IBVSReach-v0", "ppo+pbvs:pose=estimated"),
                                                    ("vsenvs/ActiveIBVS-v0", "ppo+ibvs-active")}
     assert sorted({t.seed for t in plan.trials}) == [0, 1, 2]
-    assert len(plan.trials) == 3 * (len(ids_of_version(0)) + 2)
+    assert len(plan.trials) == 3 * (11 + 2)
 
 
 def test_statistics_equal_rliable_on_the_trials_scores(serial_tiny):

@@ -36,13 +36,14 @@ def scored(results) -> dict:
 def test_the_run_is_the_default_suite(results):
     meta = results["metadata"]
     suite = yaml.safe_load((ROOT / "benchmarks" / "suite.yml").read_text(encoding="utf-8"))
-    assert meta["envs"] == list(ids_of_version(0))
+    ppo_block = suite["grid"][0]  # the eleven environments of the run, all of them v0 ids
+    assert ppo_block["algos"] == ["ppo"] and set(ppo_block["envs"]) <= set(ids_of_version(0))
+    assert meta["envs"] == ppo_block["envs"]
     assert meta["seeds"] == [0, 1, 2] and meta["episodes"] == suite["episodes"] == 20
     assert meta["eval_seeds"] == list(range(suite["eval_seed"], suite["eval_seed"] + 20))
     assert meta["env_kwargs"] == {} and meta["hyperparams"] == {}
     pairs = {(t["env_id"], t["algo"]) for t in results["trials"]}
-    residual = {(e, a) for block in suite["grid"] if "envs" in block for e in block["envs"] for a in block["algos"]}
-    assert pairs == {(e, "ppo") for e in ids_of_version(0)} | residual
+    assert pairs == {(e, a) for block in suite["grid"] for e in block["envs"] for a in block["algos"]}
     table = {e: v for e, v in yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text(
         encoding="utf-8")).items() if e != "default"}
     for t in results["trials"]:  # each trial trained its environment's budget of the hyperparameter file

@@ -99,19 +99,14 @@ def test_kalman_filter_is_consistent_on_its_own_model():
     assert np.mean((nees > lo) & (nees < hi)) >= 0.9 and lo < nees.mean() < hi
 
 
-def test_kalman_filter_nees_in_the_chi2_band_at_the_env_settings():
-    """The filter of ibvs-feedforward on IBVSTrack (free camera, true depths, the default constant-velocity draws,
-    0.5 px of pixel noise): the state error (error and target rate of each of the 8 coordinates) over the filter's
-    covariance, averaged over 20 seeded runs, inside the two-sided 95 % chi-square band over the first second of
-    tracking, with q = 0 (the constant-velocity truth). Beyond about 1.3 s the noise-driven rotation of the camera
-    turns the target's velocity in the camera frame, a drift the model lacks, and a q = 0 filter becomes
-    overconfident (docs/baselines.md)."""
-    M, K = 20, 25
+def _feedforward_nees(M: int, K: int, spec: str, **env_kwargs) -> np.ndarray:
+    """(K,) NEES of ibvs-feedforward's filter state (error and target rate of each of the 8 coordinates, 16 in all)
+    averaged over M seeded runs of IBVSTrack (free camera), over its first K steps."""
     nees = np.zeros((M, K))
     for seed in range(M):
-        env = gym.make(ID, robot="free", pixel_noise=0.5)
+        env = gym.make(ID, robot="free", **env_kwargs)
         base = env.unwrapped
-        policy = make_baseline("ibvs-feedforward:depth=true,process_noise=0.0", env)
+        policy = make_baseline(spec, env)
         obs, info = env.reset(seed=seed)
         policy.reset()
         for k in range(K):
@@ -124,12 +119,39 @@ def test_kalman_filter_nees_in_the_chi2_band_at_the_env_settings():
             err = np.vstack([x[0] - (s - info["desired_features"]), x[1] - b])
             nees[seed, k] = np.einsum("im,ij,jm->", err, np.linalg.inv(P), err)
             obs, _, terminated, truncated, info = env.step(action)
-            assert not (terminated or truncated)
+            assert not terminated
         env.close()
-    anees = nees.mean(axis=0)
-    lo, hi = chi2.ppf(0.025, 16 * M) / M, chi2.ppf(0.975, 16 * M) / M
+    return nees.mean(axis=0)
+
+
+def _band(M: int) -> tuple[float, float]:
+    return chi2.ppf(0.025, 16 * M) / M, chi2.ppf(0.975, 16 * M) / M
+
+
+def test_kalman_filter_nees_in_the_chi2_band_over_the_first_second_with_q_zero():
+    """The filter of ibvs-feedforward on IBVSTrack (free camera, true depths, the default constant-velocity draws,
+    0.5 px of pixel noise) with q = 0 (the constant-velocity truth), 20 seeded runs: the average NEES is inside the
+    two-sided 95 % chi-square band over the first second of tracking. Only there: beyond about 1.3 s the
+    noise-driven rotation of the camera turns the target's velocity in the camera frame, a drift the model lacks, and
+    the filter becomes overconfident (the whole episode at the defaults: the strict xfail below; docs/baselines.md)."""
+    M = 20
+    anees = _feedforward_nees(M, 25, "ibvs-feedforward:depth=true,process_noise=0.0", pixel_noise=0.5)
+    lo, hi = _band(M)
     assert np.mean((anees > lo) & (anees < hi)) >= 0.9, anees
     assert lo < anees.mean() < hi
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="not consistent over the whole episode at the defaults: the constant-velocity "
+                   "model lacks the camera's rotation of the target velocity (docs/baselines.md); remove the mark "
+                   "when it passes")
+def test_kalman_filter_nees_in_the_chi2_band_over_the_whole_episode_at_the_defaults():
+    """The same NEES with the environment's and the baseline's defaults, over the whole episode (250 steps): inside
+    the band at >= 80 % of the steps."""
+    M = 20
+    anees = _feedforward_nees(M, 249, "ibvs-feedforward:depth=true")
+    lo, hi = _band(M)
+    assert np.mean((anees > lo) & (anees < hi)) >= 0.8, anees
 
 
 def test_feedforward_and_pi_refuse_bad_arguments():
