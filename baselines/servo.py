@@ -201,7 +201,28 @@ class PnPPose:
         return cMo, self._cdMo
 
 
-class PBVSPolicy(BaselinePolicy):
+class PoseSource:
+    """What ``pbvs`` and ``hybrid-vs`` share: the poses their law reads, the true ones (``pose="true"``, an oracle)
+    or :class:`PnPPose`'s estimates (``pose="estimated"``). Needs ``self.pose`` and ``self._pnp``."""
+
+    pose: str
+    _pnp: PnPPose
+
+    def poses(self, info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """``(cMo, cdMo)`` used by the law at this step."""
+        if self.pose == "true":
+            return self._read(info, "cMo", (4, 4)), self._read(info, "cdMo", (4, 4))
+        return self._pnp.poses(info)
+
+    def features_lost(self, info: Mapping[str, Any]) -> bool:
+        """With estimated poses: whether a measured point is not finite (the law then commands zero)."""
+        if self.pose != "estimated":
+            return False
+        s, _ = PointTask.read_features(info)
+        return not np.all(np.isfinite(s))
+
+
+class PBVSPolicy(PoseSource, BaselinePolicy):
     """``pbvs``: theta-u + translation PBVS (docs/maths.md#pbvs) from the true or a PnP-estimated pose.
 
     With ``pose="estimated"``, cMo and cdMo are :class:`PnPPose`'s ``cv2.solvePnP`` estimates on the measured and the
@@ -236,22 +257,14 @@ class PBVSPolicy(BaselinePolicy):
         """cMo (4, 4) from stacked normalized points ``s`` (2N,) of the model points (:meth:`PnPPose.estimate`)."""
         return self._pnp.estimate(s, guess)
 
-    def poses(self, info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        """``(cMo, cdMo)`` used by the law at this step."""
-        if self.pose == "true":
-            return self._read(info, "cMo", (4, 4)), self._read(info, "cdMo", (4, 4))
-        return self._pnp.poses(info)
-
     def twist(self, info: Mapping[str, Any]) -> np.ndarray:
-        if self.pose == "estimated":
-            s, _ = PointTask.read_features(info)
-            if not np.all(np.isfinite(s)):
-                return np.zeros(6)
+        if self.features_lost(info):
+            return np.zeros(6)
         cMo, cdMo = self.poses(info)
         return laws.pbvs_velocity(cMo, cdMo, self.gain, self.form)
 
 
-class HybridVSPolicy(BaselinePolicy):
+class HybridVSPolicy(PoseSource, BaselinePolicy):
     """``hybrid-vs``: 2 1/2 D visual servoing ``u = -lambda L^-1 (s - s*)`` (Malis, Chaumette & Boudet 1999;
     docs/maths.md#hybrid-vs) on one image point, its log-depth and theta-u, or the ``(c*tc, x, theta u_z)`` scheme.
 
@@ -296,12 +309,6 @@ class HybridVSPolicy(BaselinePolicy):
         """(3,) the reference point in the target frame: the centroid of ``env.unwrapped.model_points`` (m)."""
         return self._pnp.model().mean(axis=0)
 
-    def poses(self, info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        """``(cMo, cdMo)`` used by the law at this step."""
-        if self.pose == "true":
-            return self._read(info, "cMo", (4, 4)), self._read(info, "cdMo", (4, 4))
-        return self._pnp.poses(info)
-
     def depth(self, info: Mapping[str, Any], cMo: np.ndarray) -> float:
         """The depth (m) of the reference point used in L: true (from ``cMo``) or the observer's mean estimate."""
         if self.pose == "true":
@@ -312,10 +319,8 @@ class HybridVSPolicy(BaselinePolicy):
         return float(np.mean(np.where(np.isfinite(Z) & (Z > 0.0), Z, Z_star)))
 
     def twist(self, info: Mapping[str, Any]) -> np.ndarray:
-        if self.pose == "estimated":
-            s, _ = PointTask.read_features(info)
-            if not np.all(np.isfinite(s)):
-                return np.zeros(6)
+        if self.features_lost(info):
+            return np.zeros(6)
         cMo, cdMo = self.poses(info)
         return laws.hybrid_velocity(cMo, cdMo, self.reference_point(), self.gain, self.scheme,
                                     depth=self.depth(info, cMo))
