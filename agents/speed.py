@@ -389,8 +389,11 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
 
 
 def _machine() -> dict[str, Any]:
+    from agents.provenance import cpu_info
+
+    cpu = cpu_info()  # the one reading of the CPU model and flags, as the reports record it
     return {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
-            "processor": platform.processor() or platform.machine()}
+            "processor": cpu["model"], "cpu_flags_sha256": cpu["flags_sha256"]}
 
 
 _RENDERING_KINDS = ("dense", "photometric")
