@@ -48,6 +48,7 @@ The laws themselves are pure functions in :mod:`baselines.laws`.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from baselines._base import ALL_ENVS, BaselinePolicy, finish_episode, play_episode
@@ -102,7 +103,8 @@ def describe(name: str) -> str:
     """One line on the baseline ``name``: the first line of its class docstring."""
     doc = (baseline_class(name).__doc__ or "").strip()
     paragraph = " ".join(line.strip() for line in doc.split("\n\n")[0].splitlines())
-    return paragraph.split(". ")[0].rstrip(".") + "."
+    # the first sentence: a period followed by a capital (not the ". " inside a formula such as "grad Y . psi")
+    return re.split(r"\.\s+(?=[A-Z])", paragraph)[0].rstrip(".") + "."
 
 
 def make_baseline(name: str, env: Any, **kwargs: Any) -> BaselinePolicy:

@@ -33,8 +33,8 @@ default:
     net_arch: [64, 64]
     activation_fn: tanh
 
-# The default run of `python train.py` (about 10 minutes on 2 cores, evaluation and report included). Its table in
-# the README (and docs/results.md#default-agent) comes from these settings: keep them.
+# The default run of `python train.py` (training and evaluation about 1.5 min on a fast day of 2 cores; README).
+# Its table in the README (and docs/results.md#default-agent) comes from these settings: keep them.
 vsenvs/PointDepth-v0:
   n_timesteps: 400000
 
