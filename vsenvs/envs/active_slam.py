@@ -281,8 +281,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
       with the dynamics, observations and success rule of v0: c = 3 w_t + 2 w_e + w_u (5.01 by default); a ``success``
       term ``B = c (T + 1)`` on the step that ends in success (T = 300 steps, the registered time limit), and a
       collision charged as in v0. Every other step returns a reward in ``[-c, 0]``, so a success returns at least ``B
-      - c k >= c > 0`` and any other episode at most 0. The filter of the v1 registration is set in
-      ``vsenvs/registry.py``.
+      - c k >= c > 0`` and any other episode at most 0. ``ActiveSLAM-v1`` is registered with
+      ``slam_filter="gs-dd-ekf"``, the filter whose pose NEES is inside its band at the most steps at the default
+      noise (docs/maths.md#ekf-slam-consistency), and ``renderer="raycast"``.
     * v0: initial version.
     """
 
