@@ -686,8 +686,7 @@ def pi_velocity(L: np.ndarray, e: np.ndarray, integral: np.ndarray, gain: float 
         (6,) camera twist.
     """
     L = _matrix("L", L)
-    integral = as_array("integral", integral, (L.shape[0],))
-    return ibvs_velocity(L, e, gain, threshold) - pinv(L, threshold) @ integral
+    return _ibvs_with_term(L, e, as_array("integral", integral, (L.shape[0],)), gain, threshold)
 
 
 def feedforward_velocity(L: np.ndarray, e: np.ndarray, de_dt: np.ndarray, gain: float | Sequence[float] | AdaptiveGain,
@@ -706,8 +705,14 @@ def feedforward_velocity(L: np.ndarray, e: np.ndarray, de_dt: np.ndarray, gain: 
         (6,) camera twist.
     """
     L = _matrix("L", L)
-    de_dt = as_array("de_dt", de_dt, (L.shape[0],))
-    return ibvs_velocity(L, e, gain, threshold) - pinv(L, threshold) @ de_dt
+    return _ibvs_with_term(L, e, as_array("de_dt", de_dt, (L.shape[0],)), gain, threshold)
+
+
+def _ibvs_with_term(L: np.ndarray, e: np.ndarray, term: np.ndarray, gain: float | Sequence[float] | AdaptiveGain,
+                    threshold: float) -> np.ndarray:
+    """``-lambda L^+ e - L^+ term`` (6,): IBVS with a term of the error's rate compensated (the PI law's integral,
+    the feed-forward law's target motion)."""
+    return ibvs_velocity(L, e, gain, threshold) - pinv(L, threshold) @ term
 
 
 def target_image_velocity(x: np.ndarray, y: np.ndarray, Z: np.ndarray, cV: np.ndarray) -> np.ndarray:

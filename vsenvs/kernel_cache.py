@@ -158,6 +158,15 @@ def _tasks(rows: Sequence[dict]) -> list[dict]:
     return sorted(by_kernel.values(), key=lambda t: -t["rank"])
 
 
+def _claim(folder: Path, i: int) -> bool:
+    """Claim task ``i`` by creating ``folder/<i>.claim`` exclusively; False when another process holds it."""
+    try:
+        os.close(os.open(folder / f"{i}.claim", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return False
+    return True
+
+
 def _run_tasks(folder: Path, tasks: list[dict], helpers: Sequence[subprocess.Popen] = (),
                parent: int | None = None) -> int:
     """Take part in compiling ``tasks``: claim (an exclusive file in ``folder``) the task of highest priority whose
@@ -175,9 +184,7 @@ def _run_tasks(folder: Path, tasks: list[dict], helpers: Sequence[subprocess.Pop
             if i in done or (folder / f"{i}.claim").exists():
                 continue
             if all(index[c] in done for c in task["calls"]):
-                try:
-                    os.close(os.open(folder / f"{i}.claim", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-                except FileExistsError:
+                if not _claim(folder, i):
                     continue
                 chosen = i
                 break
@@ -193,9 +200,7 @@ def _run_tasks(folder: Path, tasks: list[dict], helpers: Sequence[subprocess.Pop
             if not claimed:  # nobody works on a callee (kernels calling each other): take one anyway
                 for i in range(len(tasks)):
                     if i not in done:
-                        try:
-                            os.close(os.open(folder / f"{i}.claim", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-                        except FileExistsError:
+                        if not _claim(folder, i):
                             break
                         chosen = i
                         break
