@@ -49,6 +49,7 @@ nav:
   - Maths: maths.md
   - Environments: environments.md
   - Baselines: baselines.md
+  - Learned perception: learned-perception.md
   - Command line: cli.md
   - Suite benchmark: benchmark.md
   - Results: results.md

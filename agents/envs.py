@@ -84,10 +84,13 @@ def check_env_kwargs(env_id: str, env_kwargs: Mapping[str, Any] | None) -> dict[
 
 def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, **make_kwargs: Any) -> gym.Env:
     """``gym.make(env_id, **env_kwargs)`` after :func:`check_env_kwargs`; the environment's own ValueErrors (a bad
-    value) propagate unchanged. ``make_kwargs`` go to ``gym.make`` (e.g. ``render_mode``)."""
+    value) propagate unchanged. ``make_kwargs`` go to ``gym.make`` (e.g. ``render_mode``). An environment made with
+    ``estimator="agent"`` comes in :class:`vsenvs.wrappers.FlatPrediction` (one Box action: motion, prediction)."""
+    from vsenvs.wrappers import flat_if_agent
+
     kwargs = check_env_kwargs(env_id, env_kwargs)
     kwargs.update(make_kwargs)
-    return gym.make(env_id, **kwargs)
+    return flat_if_agent(gym.make(env_id, **kwargs))
 
 
 def env_slug(env_id: str) -> str:

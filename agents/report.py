@@ -27,6 +27,7 @@ import math
 import os
 import shutil
 import tempfile
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -326,7 +327,9 @@ def _band_figure(results: Mapping[str, Any], key: str, ylabel: str, log: bool, t
         if log:
             values = np.where(values > 0, values, np.nan)
         t = steps * dt
-        with np.errstate(all="ignore"):
+        # an all-NaN column (estimator="agent" has no prediction at the reset) plots as a gap
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
             med = np.nanmedian(values, axis=0)
             q1, q3 = np.nanpercentile(values, [25, 75], axis=0)
         ax.plot(t, med, color=color, label=names[label])

@@ -457,7 +457,9 @@ def _make_env(config: TrainConfig) -> Any:
     """One environment of the run (the residual wrapper around it for ``<algo>+<baseline>``)."""
     import gymnasium as gym
 
-    env = gym.make(config.env, **dict(config.env_kwargs))
+    from vsenvs.wrappers import flat_if_agent
+
+    env = flat_if_agent(gym.make(config.env, **dict(config.env_kwargs)))  # estimator=agent: one Box action
     if config.residual is not None:
         from agents.residual import ResidualWrapper
 

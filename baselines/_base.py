@@ -18,6 +18,7 @@ from baselines.laws import saturate_twist
 from baselines.spec import format_spec
 from vsenvs._checks import check_choice
 from vsenvs.registry import ids_of_kind
+from vsenvs.wrappers import FlatPrediction, predicts
 
 __all__ = [
     "choice",
@@ -102,6 +103,9 @@ class BaselinePolicy:
             )
         self.env = env
         self.base = env.unwrapped
+        #: with estimator="agent": the FlatPrediction wrapper the actions go through (None: a Dict action space)
+        self._flat = _flat_wrapper(env)
+        self._dict_action = self._flat is None and predicts(env)
         self.kwargs = dict(kwargs)
         self.oracle = False
         self._last_time: float | None = None
@@ -172,7 +176,21 @@ class BaselinePolicy:
                 self._reset_state()
             self._last_time = t
         action = np.asarray(self.action(info or {}), dtype=np.float32)
+        if self._flat is not None or self._dict_action:  # estimator="agent": the motion and a prediction
+            prediction = np.asarray(self.prediction(info or {}), dtype=np.float64)
+            if self._flat is not None:
+                action = self._flat.flatten(action, prediction)
+            else:
+                space = self.env.action_space["prediction"]
+                return {"action": action, "prediction": np.clip(prediction, space.low, space.high).astype(
+                    np.float32)}, state
         return (action[None, :] if batched else action), state
+
+    def prediction(self, info: Mapping[str, Any]) -> np.ndarray:
+        """With ``estimator="agent"``, the prediction that goes with the law's motion: the analytic observer's
+        estimate at the end of the last step, ``info["observer_estimate"]`` (the observer's row of the agent mode;
+        :mod:`vsenvs.envs.prediction`). A learned estimator overrides this."""
+        return self._read(info, "observer_estimate")
 
     def action(self, info: Mapping[str, Any]) -> np.ndarray:
         """The action of this step: the law's :meth:`twist`, checked, saturated uniformly to the environment's
@@ -226,6 +244,15 @@ class BaselinePolicy:
     @property
     def max_angular_velocity(self) -> float:
         return float(self.base.max_angular_velocity)
+
+
+def _flat_wrapper(env: Any) -> FlatPrediction | None:
+    """The :class:`vsenvs.wrappers.FlatPrediction` in ``env``'s wrapper chain, or None."""
+    while env is not None:
+        if isinstance(env, FlatPrediction):
+            return env
+        env = getattr(env, "env", None)
+    return None
 
 
 def finish_episode(env: Any, policy: BaselinePolicy, observation: Any,

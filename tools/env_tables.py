@@ -27,7 +27,8 @@ from vsenvs.registry import env_spec, ids_of_version
 ROOT = Path(__file__).resolve().parent.parent
 SECTIONS = ("Action space", "Observation space", "Rewards", "Starting state", "Episode end", "Version history")
 #: (file, marker name): the generated parts and where they live.
-TARGETS = (("README.md", "env-table"), ("docs/environments.md", "env-sections"))
+TARGETS = (("README.md", "env-table"), ("docs/environments.md", "env-sections"),
+           ("docs/learned-perception.md", "agent-table"))
 
 
 def env_doc(env_id: str) -> str:
@@ -68,7 +69,35 @@ def env_sections() -> str:
     return "\n".join(out).rstrip("\n")
 
 
-GENERATORS = {"env-table": env_table, "env-sections": env_sections}
+def _first_sentence(doc: str | None) -> str:
+    text = " ".join((doc or "").split()).replace("``", "`")
+    return text.split(". ")[0].rstrip(".") + "." if text else ""
+
+
+def agent_table() -> str:
+    """docs/learned-perception.md's table: for every v0 id with an estimated quantity, what the agent predicts
+    (``prediction_space``, the first sentence of the environment's ``_prediction_bounds``), the size of its
+    observation with ``estimator="agent"`` and what it observes beyond the measured columns of the feature vector."""
+    from vsenvs.envs.prediction import AgentEstimation
+
+    out = ["| id | prediction | size | agent observation (features) | added measurements |", "|---|---|---:|---:|---|"]
+    for env_id in ids_of_version(0):
+        spec = env_spec(env_id)
+        if not spec.predicts:
+            continue
+        env = gym.make(env_id, estimator="agent", **({"robot": "free"} if "free" in spec.robots else {}))
+        base = env.unwrapped
+        cls = type(base)
+        what = _first_sentence(cls._prediction_bounds.__doc__).removeprefix("The prediction: ")
+        extra = ("none" if cls._agent_feature_bounds is AgentEstimation._agent_feature_bounds
+                 else _first_sentence(cls._agent_feature_bounds.__doc__))
+        out.append(f"| `{env_id}` | {what} | {base.prediction_space.shape[0]} | {env.observation_space.shape[0]} | "
+                   f"{extra} |")
+        env.close()
+    return "\n".join(out)
+
+
+GENERATORS = {"env-table": env_table, "env-sections": env_sections, "agent-table": agent_table}
 
 
 def markers(name: str) -> tuple[str, str]:

@@ -49,6 +49,8 @@ class EnvSpec:
         robots: the values its ``robot`` argument accepts (:data:`ROBOTS` by default).
         goal: True when the task is to reach a goal that the observation can state apart (``obs_mode="goal"``:
             ``observation`` / ``achieved_goal`` / ``desired_goal`` and ``compute_reward``, for hindsight relabelling).
+        predicts: True when the environment estimates a quantity the agent can predict instead of its observer
+            (``estimator="agent"``, :mod:`vsenvs.envs.prediction`).
         kwargs: the constructor arguments the registration passes (``{"version": 1}`` for a ``-v1`` id): one class
             serves every version of an environment.
     """
@@ -63,6 +65,7 @@ class EnvSpec:
     hyperparams: str = ""
     robots: tuple[str, ...] = ROBOTS
     goal: bool = False
+    predicts: bool = True
     kwargs: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -126,7 +129,7 @@ _V0: tuple[EnvSpec, ...] = (
     EnvSpec("vsenvs/PhotometricServo-v0", "vsenvs.envs.photometric_servo:PhotometricServoEnv", 300, "photometric",
             ("photometric-vs", "photometric-vs:normalized=true", "photometric-vs:interaction=current",
              "pbvs:pose=true", "random"),
-            estimated="none (the pose error is in info)"),
+            estimated="none (the pose error is in info)", predicts=False),
 )
 
 

@@ -190,7 +190,7 @@ class BatchedPointDepthEnv(VectorEnv):
     def __init__(self, num_envs: int, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
                  env_id: str = "vsenvs/PointDepth-v0", max_episode_steps: int | None = None, **kwargs: Any) -> None:
         for key, allowed in (("obs_mode", ("features", "rgb")), ("measurement", ("projection",)),
-                             ("observer", ("active-sfm",))):
+                             ("observer", ("active-sfm",)), ("estimator", ("observer",))):
             if key in kwargs:
                 check_choice(key, kwargs[key], allowed)
         if kwargs.get("obs_mode") == "rgb" and kwargs.get("renderer", "pybullet") != "raycast":

@@ -45,6 +45,7 @@ from vsenvs.envs.base import (
     time_limit,
     v1_terms,
 )
+from vsenvs.envs.prediction import AgentEstimation, split_action
 from vsenvs.estimators.ekf_slam import EKFSLAM
 from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
@@ -184,7 +185,7 @@ def _features(est: np.ndarray, cov: np.ndarray, goal: np.ndarray, vw: np.ndarray
         out[k + 4] = 1.0 if visible[i] else 0.0
 
 
-class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
+class ActiveSLAMEnv(SimulationLifecycle, AgentEstimation, gym.Env):
     """Reach a goal on a differential-drive base while an EKF-SLAM keeps the pose and the landmark map accurate.
 
     ## Description
@@ -263,8 +264,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     nor a collision ends the episode, ``info["is_success"]``, ``info["collision"]`` and the collision term are still
     reported each step; for studies of the estimator over the whole time limit, ``tools/slam_nees.py``, not for
     training), ``version=0`` (1: the success-aligned rewards, as ``ActiveSLAM-v1`` registers it; see the version
-    history), and the common ``obs_mode``, ``camera``, ``reward_weights``, ``render_mode``, ``image_size``,
-    ``renderer``.
+    history), ``estimator="observer"`` (``"agent"``: the agent predicts the state, scored by the measure of the
+    estimation term; docs/learned-perception.md), and the common ``obs_mode``, ``camera``, ``reward_weights``,
+    ``render_mode``, ``image_size``, ``renderer``.
 
     ``info`` holds, besides the common keys, ``estimate`` and ``true_value`` (3 + 2N,) in the state order
     ``(x, y, theta, m_1x, m_1y, ..., m_Nx, m_Ny)`` (world frame; m, rad), ``estimate_covariance``
@@ -310,10 +312,12 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                  max_angular_velocity: float = 1.0, reward_weights: dict[str, float] | None = None,
                  render_mode: str | None = None, image_size: tuple[int, int] = (84, 84),
                  control_mode: str = "kinematic", renderer: str = "pybullet", slam_filter: str = "ekf",
-                 run_to_time_limit: bool = False, version: int = 0) -> None:
+                 run_to_time_limit: bool = False, version: int = 0, estimator: str = "observer") -> None:
         super().__init__()
         #: 0: the v0 rewards; 1: the success-aligned rewards of ActiveSLAM-v1 (``vsenvs.envs.base.v1_terms``).
         self.version = check_version(version)
+        #: "observer" (the EKF-SLAM estimates) or "agent" (the agent predicts the state; ``vsenvs.envs.prediction``).
+        self.estimator = self._check_estimator(estimator)
         self.slam_filter = check_choice("slam_filter", slam_filter, SLAM_FILTERS)
         if not isinstance(run_to_time_limit, (bool, np.bool_)):
             raise ValueError(f"run_to_time_limit must be True or False, got {run_to_time_limit!r}")
@@ -389,6 +393,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             self.observation_space = image
         else:
             self.observation_space = spaces.Dict({"features": self._feature_space, "rgb": image})
+        self._odometry = np.zeros(2)
+        if self.estimator == "agent":
+            self._make_prediction_spaces()
         self._landmarks = np.zeros((n, 2))
         self._goal = np.zeros(2)
         self._d0 = 1.0
@@ -499,19 +506,27 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         self._vw = np.zeros(2)
         self._twist = np.zeros(6)
         self._d0 = max(float(np.linalg.norm(goal - start[:2])), 1e-6)
+        self._odometry = np.zeros(2)
         meas = self._measure_and_update()
         self._started = True
         terms = {name: 0.0 for name in self.reward_term_names}
         collision = self._collision()
-        return self._observation(meas), self._info(meas, terms, False, collision)
+        info = self._info(meas, terms, False, collision)
+        if self.estimator == "agent":
+            self._agent_info(info, self._reset_prediction(self._observer_tuple(info)), None)
+        return self._observation(meas), info
 
     def step(self, action: np.ndarray):
         if not self._started:
             self._refuse_step()
+        prediction = None
+        if self.estimator == "agent":
+            action, prediction = split_action(action, self.action_space)
         a0, a1 = self._check_action(action)
         step = self.robot._apply(a0 * self.max_linear_velocity, a1 * self.max_angular_velocity, self.dt)
         r = self.robot.wheel_radius
-        self.ekf._predict(r * float(step.encoder[0]), r * float(step.encoder[1]))
+        self._odometry = np.array([r * float(step.encoder[0]), r * float(step.encoder[1])])
+        self.ekf._predict(self._odometry[0], self._odometry[1])
         self._vw = step.applied
         self._twist = step.camera_twist
         self._t += self.dt
@@ -520,6 +535,11 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         dist = self._goal_distance()
         errors = self._errors()
         pose_err, map_err = errors[0], errors[2]
+        scored = None
+        if prediction is not None:  # the terms score the prediction against the truth at the start of the step
+            truth = self.true_state()
+            scored = self._score_prediction(prediction, (pose_err + map_err, self._est.copy(), truth, 0.0))
+            pose_err, _, map_err = self._state_errors(prediction, scored[2])
         wts = self.reward_weights
         terms = {
             "task": -wts["task"] * min(dist / self._d0, TASK_CAP),
@@ -534,8 +554,65 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
                              steps_left(self, self._t, self.dt), self._time_limit)
         reward = float(sum(terms.values()))
         info = self._info(meas, terms, success, collision, errors)
+        if scored is not None:
+            self._agent_info(info, scored, terms)
         terminated = bool(success or collision) and not self.run_to_time_limit
         return self._observation(meas), reward, terminated, False, info
+
+    # ------------------------------------------------------------------ agent estimation
+    def _observer_tuple(self, info: dict[str, Any]) -> tuple:
+        """The filter's estimation as the agent mode keeps it: ``(error, estimate, truth, 0)``."""
+        return info["estimation_error"], info["estimate"].copy(), info["true_value"].copy(), 0.0
+
+    def _agent_info(self, info: dict[str, Any], scored: tuple, terms: dict[str, float] | None) -> None:
+        """Turn the step's info into the agent mode's: the prediction's error, estimate and target, and the
+        filter's beside them (:meth:`AgentEstimation._prediction_info`)."""
+        error, prediction, target, _ = scored
+        info.update(self._prediction_info(terms, error, target))
+        info["estimation_error"] = float(error)
+        info["estimate"] = np.array(prediction, dtype=np.float64)
+        info["true_value"] = np.array(target, dtype=np.float64)
+
+    def _state_errors(self, estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float, float]:
+        """(pose error (m), heading error (rad), map error (m)) of a state (3 + 2N,) against the true state: the
+        filter's measure (Rewards) with every landmark counted (the filter's unseen ones have estimate 0 and count
+        1 m, as a drawn post is at least 1 m from the start)."""
+        landmarks = np.ascontiguousarray(truth[3:].reshape(-1, 2))
+        return _errors(estimate, truth[:3], landmarks, np.ones(landmarks.shape[0], dtype=np.bool_))
+
+    def _prediction_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction: the state ``(x, y, theta, m_1x, m_1y, ...)`` (3 + 2N,) in the world frame (m, rad), in
+        [-20, 20] m and [-pi, pi] rad."""
+        high = np.concatenate([[20.0, 20.0, math.pi], np.full(2 * self.n_landmarks, 20.0)])
+        return -high, high
+
+    def _estimate_columns(self) -> np.ndarray:
+        return np.arange(self._feature_space.shape[0])  # every feature is made from the filter's estimate
+
+    def _agent_feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the filter reads: the goal (2,) (world frame, m), the base velocity of the last step divided by
+        the action scale (2,), the wheel odometry of the last step (2,) (each wheel's distance, m), the N measured
+        bearings (rad, 0 when not measured) and the N measured flags."""
+        n = self.n_landmarks
+        low = np.concatenate([[-20.0, -20.0, -1.0, -1.0, -1.0, -1.0], np.full(n, -math.pi), np.zeros(n)])
+        high = np.concatenate([[20.0, 20.0, 1.0, 1.0, 1.0, 1.0], np.full(n, math.pi), np.ones(n)])
+        return low, high
+
+    def _agent_features(self, meas: dict[str, Any]) -> np.ndarray:
+        visible = meas["visible"]
+        return np.concatenate([self._goal, [self._vw[0] / self.max_linear_velocity,
+                                            self._vw[1] / self.max_angular_velocity], self._odometry,
+                               np.where(visible, meas["bearings"], 0.0), visible.astype(np.float64)])
+
+    def _estimate_error(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """``e_pose + e_map`` (Rewards) of a state against the true state (:meth:`_state_errors`)."""
+        pose_err, _, map_err = self._state_errors(estimate, truth)
+        return float(pose_err + map_err)
+
+    def _estimation_cost(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """The negated estimation term, ``w_e (min(e_pose, 1 m) + e_map) / 1 m``."""
+        pose_err, _, map_err = self._state_errors(estimate, truth)
+        return float(self.reward_weights["estimation"] * (min(pose_err, 1.0) + map_err))
 
     def _worst_step_cost(self) -> float:
         """The largest cost of one step without a collision: task capped at TASK_CAP, estimation at 2, effort at w_u."""
@@ -582,6 +659,8 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         space = self._feature_space
         features = self._features(meas).astype(np.float32)
         np.minimum(np.maximum(features, space.low, out=features), space.high, out=features)
+        if self.estimator == "agent":
+            features = self._measured_features(features, meas)
         if self.obs_mode == "features":
             return features
         return {"features": features, "rgb": self._render_obs()}

@@ -50,6 +50,7 @@ from vsenvs._checks import (
     check_size,
 )
 from vsenvs.camera import PinholeCamera
+from vsenvs.envs.prediction import ESTIMATORS, AgentEstimation, split_action
 from vsenvs.estimators.active_sfm import ActiveSfMObserver
 from vsenvs.registry import CONTROL_MODES, ENVS, ROBOTS, VERSIONS, spec_of_class
 from vsenvs.sim import Simulation, make_robot
@@ -60,6 +61,7 @@ __all__ = [
     "Measurement",
     "ROBOTS",
     "OBS_MODES",
+    "ESTIMATORS",
     "GOAL_OBS_MODE",
     "REWARD_TYPES",
     "MEASUREMENTS",
@@ -371,13 +373,18 @@ class SimulationLifecycle:
         super().close()
 
 
-class VisualServoEnv(SimulationLifecycle, gym.Env):
+class VisualServoEnv(SimulationLifecycle, AgentEstimation, gym.Env):
     """Base class of every vsenvs environment (see the module docstring for the step order).
 
     ``renderer`` chooses the eye-in-hand renderer of the ``rgb`` observations, of ``measurement="image"`` and of
     ``render()`` (:data:`vsenvs.sim.RENDERERS`): ``"pybullet"`` (TinyRenderer, the default of every v0 id) or
     ``"raycast"`` (the compiled ray caster of :mod:`vsenvs.sim.raycast`, which draws the same scene exactly; see
     docs/renderer.md).
+
+    ``estimator`` chooses who estimates (:data:`vsenvs.envs.prediction.ESTIMATORS`): ``"observer"``, the analytic
+    observer (the default), or ``"agent"``: the action is a Dict of the motion and the agent's prediction of the
+    estimated quantity, the observation the measurements alone, and the estimation terms and the success rule score
+    the prediction (:mod:`vsenvs.envs.prediction`; docs/learned-perception.md).
 
     Subclasses set the class attributes below and implement the hooks ``_feature_bounds``, ``_spawn``,
     ``_measure``, ``_reset_observer``, ``_estimation``, ``_feature_vector`` and, where they differ from the
@@ -432,12 +439,18 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         renderer: str = "pybullet",
         version: int = 0,
         reward_type: str | None = None,
+        estimator: str = "observer",
     ) -> None:
         super().__init__()
         #: 0: the v0 rewards; 1: the success-aligned rewards of the -v1 ids (:func:`v1_terms`).
         self.version = check_version(version)
         self.robot_name = check_choice("robot", robot, self.robots)
         self.obs_mode = self._check_obs_mode(obs_mode)
+        #: "observer" (the analytic observer estimates) or "agent" (the agent predicts; :mod:`.prediction`).
+        self.estimator = self._check_estimator(estimator)
+        if self.estimator == "agent" and self.obs_mode == GOAL_OBS_MODE:
+            raise ValueError("estimator='agent' takes obs_mode 'features', 'rgb' or 'rgb+features', not 'goal' (a "
+                             "goal observation with a Dict action has no hindsight relabelling)")
         if self.obs_mode == GOAL_OBS_MODE:
             #: the goal mode's reward (:meth:`_compute_reward`), None in the other modes.
             self.reward_type = check_choice("reward_type", "dense" if reward_type is None else reward_type,
@@ -508,6 +521,8 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
                 "achieved_goal": goal, "desired_goal": goal})
         else:
             self.observation_space = spaces.Dict({"features": self._feature_space, "rgb": image})
+        if self.estimator == "agent":
+            self._make_prediction_spaces()
         self._t = 0.0
         self._hold = 0.0
         self._last_twist = np.zeros(6)
@@ -635,17 +650,25 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         self._spawn(options)
         self._meas = self._measure()
         self._reset_observer()
-        info = self._info(self._meas, None, False, self._estimation(), self._task(self._meas))
+        estimation = self._estimation()
+        if self.estimator == "agent":  # no prediction yet: the first action's is scored against this truth
+            estimation = self._reset_prediction(estimation)
+        info = self._info(self._meas, None, False, estimation, self._task(self._meas))
         return self._observation(self._meas), info
 
     def step(self, action: np.ndarray):
         if self._meas is None:
             self._refuse_step()
+        prediction = None
+        if self.estimator == "agent":
+            action, prediction = split_action(action, self.action_space)
         a, u = self._action_and_twist(action)
         self._last_twist, meas = self._advance(u)
         self._t += self.dt
         self._meas = meas
         estimation = self._estimation()
+        if prediction is not None:
+            estimation = self._score_prediction(prediction, estimation)
         task = self._task(meas)
         est_err, task_err = estimation[0], task[0]
         if self._base_rules:  # the row functions in one compiled call
@@ -785,6 +808,8 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
             return {key: np.clip(np.nan_to_num(value), space[key].low, space[key].high).astype(np.float32)
                     for key, value in self._goal_observation(meas).items()}
         features = self._clip_features(self._feature_vector(meas))
+        if self.estimator == "agent":
+            features = self._measured_features(features, meas)
         if self.obs_mode == "features":
             return features
         return {"features": features, "rgb": self._render_obs()}
@@ -798,6 +823,7 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
         :meth:`_estimation` and :meth:`_task`."""
         est_err, estimate, true_value, sigma_min = estimation
         task_err, desired = task
+        at_reset = terms is None
         if terms is None:
             terms = {name: 0.0 for name in self.reward_term_names}
         info = {
@@ -818,6 +844,8 @@ class VisualServoEnv(SimulationLifecycle, gym.Env):
             "observer_diverged": self._observer_diverged,
         }
         info.update(self._extra_info(meas))
+        if self.estimator == "agent":
+            info.update(self._prediction_info(None if at_reset else terms, est_err, true_value))
         if self.obs_mode == GOAL_OBS_MODE:  # summed in the order of the step's reward, the goal's term last
             info["goal_free_reward"] = float(sum(v for k, v in terms.items() if k != "goal"))
         return info

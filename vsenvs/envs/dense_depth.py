@@ -11,7 +11,7 @@ import numpy as np
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
 from vsenvs.envs.base import Measurement, VisualServoEnv
-from vsenvs.envs.observers import draw_initial_factor
+from vsenvs.envs.observers import draw_initial_factor, relative_error
 from vsenvs.estimators.dense import DenseDepthObserver, observability_matrix
 from vsenvs.geometry import exp_so3, homogeneous
 from vsenvs.sim import procedural_texture
@@ -268,11 +268,42 @@ class DenseDepthEnv(VisualServoEnv):
                                self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
-        return {
+        info = {
             "depths": 1.0 / self._grid_zeta.reshape(-1),
             "depth_estimates": 1.0 / np.maximum(self._grid_zhat.reshape(-1), 1e-6),
             "centroid_depth": self.scene_depth(),
             "mask_fraction": float(self._mask.mean()),
             "substeps": int(self.observer.last_substeps),
         }
+        if self.estimator == "agent":  # the observer's grid scored as a prediction is
+            info["observer_grid_error"] = self._estimate_error(self._grid_zhat.reshape(-1),
+                                                               self._grid_zeta.reshape(-1))
+        return info
+
+    # -------------------------------------------------------------- agent estimation
+    def _prediction_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction: zeta = 1/Z per cell of the coarse grid (G,), the area mean of the true zeta over the
+        cell (``info["true_value"]``), 1/m in [0, 10]."""
+        g = self.grid[0] * self.grid[1]
+        return np.zeros(g), np.full(g, 10.0)
+
+    def _estimate_columns(self) -> np.ndarray:
+        g = self.grid[0] * self.grid[1]
+        return np.concatenate([np.arange(g), np.arange(2 * g, 3 * g)])  # the depth grid and the error proxy
+
+    def _agent_feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The luminance grid (G,) in [0, 1] (the area mean of the measured grey levels per cell)."""
+        g = self.grid[0] * self.grid[1]
+        return np.zeros(g), np.ones(g)
+
+    def _agent_features(self, meas: Measurement) -> np.ndarray:
+        size = (self.grid[1], self.grid[0])
+        return cv2.resize(self._Y, size, interpolation=cv2.INTER_AREA).reshape(-1)
+
+    def _estimate_error(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """With ``estimator="agent"``: the mean relative error over the G cells of the coarse grid
+        (:func:`vsenvs.envs.observers.relative_error`). The observer mode's error is at the working resolution over
+        the evaluation mask, which a grid cannot resolve; ``info["observer_grid_error"]`` is the observer's grid
+        under this measure."""
+        return float(relative_error(estimate, truth))
 

@@ -237,6 +237,10 @@ class IBVSReachEnv(PointDepthEnv):
         # every measurement mode; the agent sees the measured features.
         return _image_error(self._cP, self.desired_features), self.desired_features
 
+    def _estimate_columns(self) -> np.ndarray:
+        n = self.n_points
+        return np.arange(4 * n, 5 * n)  # the Z-hat columns of the class docstring's layout
+
     @property
     def needs_estimate(self) -> bool:
         """True for ActiveIBVS: success needs the estimate converged as well (``success_needs_estimate``)."""

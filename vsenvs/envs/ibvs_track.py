@@ -237,7 +237,10 @@ class IBVSTrackEnv(IBVSReachEnv):
             if success and self.version >= 1 and "success" in info["reward_terms"]:
                 credit = success_credit(self._worst_step_cost(), self._steps)
                 info["reward_terms"]["success"] = credit
-                reward = float(sum(info["reward_terms"].values()))
+                credited = float(sum(info["reward_terms"].values()))
+                if "base_reward" in info:  # estimator="agent": the reward without the estimation cost
+                    info["base_reward"] += credited - reward
+                reward = credited
         return observation, reward, terminated, truncated, info
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:

@@ -360,12 +360,25 @@ class MobileServoEnv(VisualServoEnv):
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         chi_hat = self.observer.estimate
         chi = np.array([1.0 / self._cP[0, 2]])
-        err = float(abs(chi_hat[0] - chi[0]) / chi[0])
+        err = float(observers.relative_error(chi_hat, chi))
         z = 1.0 / chi_hat[0] if chi_hat[0] > 1e-6 else np.inf
         self._z_hat = min(max(z, _ZHAT_RANGE[0]), _ZHAT_RANGE[1])
         meas = self._meas
         sigma = points_sigma_min(meas.s.reshape(1, 2), self._last_twist[:3]) if meas.visible else 0.0
         return err, chi_hat, chi, float(sigma)
+
+    # -------------------------------------------------------------- agent estimation
+    def _prediction_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction: chi = 1/Z of the marker (1,), 1/m, in [1/10, 1/0.05] (the depths the observation
+        states)."""
+        return np.array([1.0 / _ZHAT_RANGE[1]]), np.array([1.0 / _ZHAT_RANGE[0]])
+
+    def _estimate_columns(self) -> np.ndarray:
+        return np.array([2, 3])  # log(Z-hat / Z*) and Z-hat
+
+    def _estimate_error(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """The relative inverse-depth error (:func:`vsenvs.envs.observers.relative_error`)."""
+        return float(observers.relative_error(estimate, truth))
 
     # -------------------------------------------------------------- task
     def features(self, meas: Measurement | None = None) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array
 from vsenvs.camera import PinholeCamera
@@ -11,7 +12,7 @@ from vsenvs.estimators.ekf import PointDepthEKF
 from vsenvs.estimators.sfm_models import PerspectivePointsModel, SfMModel
 
 __all__ = ["POINT_OBSERVERS", "DEFAULT_POINT_ALPHA", "draw_initial_factor", "point_model", "make_point_observer",
-           "point_chi"]
+           "point_chi", "relative_error"]
 
 POINT_OBSERVERS = ("active-sfm", "ekf")
 #: alpha of the active-SfM point observer: at 0.1 m/s lateral speed (sigma^2 = 0.01 /s^2) the assigned error
@@ -20,6 +21,17 @@ DEFAULT_POINT_ALPHA = 2000.0
 
 
 _SIGNS = np.array([-1.0, 1.0])
+
+
+@njit(cache=True)
+def relative_error(estimate: np.ndarray, truth: np.ndarray) -> float:
+    """``mean_k |estimate_k - truth_k| / truth_k`` over (N,) arrays: the estimation error of the inverse depths of
+    points and of the inverse radius (summed in index order, then divided by N)."""
+    n = truth.shape[0]
+    total = 0.0
+    for k in range(n):
+        total += abs((estimate[k] - truth[k]) / truth[k])
+    return total / n
 
 
 def draw_initial_factor(rng: np.random.Generator, size: int) -> np.ndarray:
@@ -102,6 +114,6 @@ def radius_estimation(observer: ActiveSfMObserver, model: SfMModel, radius: floa
     """(relative error |chi-hat - chi| / chi, chi-hat (1,), chi (1,), sigma_min at the measured s and velocity v)."""
     chi = np.array([1.0 / radius])
     chi_hat = observer.estimate
-    err = float(abs(chi_hat[0] - chi[0]) / chi[0])
+    err = float(relative_error(chi_hat, chi))
     sigma = model._sigma_min(s, v) if visible else 0.0  # the env's own finite measurement and twist
     return err, chi_hat, chi, float(sigma)

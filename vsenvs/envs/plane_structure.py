@@ -286,6 +286,21 @@ class PlaneStructureEnv(VisualServoEnv):
         plane through the estimated inverse depths at the last visible measurement (points)."""
         return self._plane_from(self.observer.estimate)
 
+    # -------------------------------------------------------------- agent estimation
+    def _prediction_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction: the plane (A, B, C) (3,), 1/m (1/Z = A x + B y + C), in [-10, 10] as its observation."""
+        return np.full(3, -10.0), np.full(3, 10.0)
+
+    def _estimate_columns(self) -> np.ndarray:
+        n = self.n_points
+        # the Z-hat and plane columns (points), the plane columns (moments), of the class docstring's layouts
+        return np.arange(2 * n, 3 * n + 3) if self.features == "points" else np.arange(5, 8)
+
+    def _estimate_error(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """The relative plane error ``|(A, B, C)-hat - (A, B, C)| / |(A, B, C)|``."""
+        d = estimate - truth
+        return math.sqrt(float(d @ d)) / math.sqrt(float(truth @ truth))
+
     def _plane_from(self, chi_hat: np.ndarray) -> np.ndarray:
         if self.features == "moments":
             return chi_hat
@@ -296,8 +311,7 @@ class PlaneStructureEnv(VisualServoEnv):
         # the observer's estimate and plane of this step, kept for the observation and the info
         self._chi_hat = self.observer.estimate
         plane = self._plane_hat = self._plane_from(self._chi_hat)
-        d = plane - chi
-        err = math.sqrt(float(d @ d)) / math.sqrt(float(chi @ chi))
+        err = self._estimate_error(plane, chi)
         sigma = 0.0
         if self._meas.visible:
             sigma = self.structure_model._sigma_min(self._meas.s.reshape(self.n_points, 2), self._last_twist[:3])

@@ -11,6 +11,7 @@ from vsenvs._checks import as_array, check_choice, check_int, check_positive
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
 from vsenvs.envs.measure import measure_markers
+from vsenvs.envs.observers import relative_error
 from vsenvs.estimators.point_kernels import points_sigma_min
 
 __all__ = ["PointDepthEnv", "draw_initial_factor"]
@@ -32,13 +33,12 @@ def _depth_errors(chi_hat: np.ndarray, cP: np.ndarray, s: np.ndarray, v: np.ndar
     (N, 2) for the linear velocity v (3,) (docs/maths.md#sfm-point)."""
     n = chi_hat.shape[0]
     chi, z_hat = np.empty(n), np.empty(n)
-    total = centroid = 0.0
+    centroid = 0.0
     for k in range(n):
         chi[k] = 1.0 / cP[k, 2]
-        total += abs((chi_hat[k] - chi[k]) / chi[k])
         z_hat[k] = 1.0 / chi_hat[k] if chi_hat[k] > 1e-6 else np.inf
         centroid += min(max(z_hat[k], 0.05), 10.0)
-    return total / n, chi, z_hat, centroid / n, points_sigma_min(s.reshape(n, 2), v)
+    return relative_error(chi_hat, chi), chi, z_hat, centroid / n, points_sigma_min(s.reshape(n, 2), v)
 
 
 class PointDepthEnv(VisualServoEnv):
@@ -194,6 +194,23 @@ class PointDepthEnv(VisualServoEnv):
         err, chi, self._z_hat, self._centroid_depth, sigma = _depth_errors(chi_hat, self._cP, meas.s,
                                                                            self._last_twist)
         return err, chi_hat, chi, sigma if meas.visible else 0.0
+
+    # -------------------------------------------------------------- agent estimation
+    #: bounds of a predicted inverse depth chi = 1/Z (1/m): points nearer than 0.1 m are not predicted.
+    prediction_range: ClassVar[tuple[float, float]] = (0.0, 10.0)
+
+    def _prediction_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction: chi = 1/Z of each point (N,), 1/m, in [0, 10] (``prediction_range``)."""
+        lo, hi = self.prediction_range
+        return np.full(self.n_points, lo), np.full(self.n_points, hi)
+
+    def _estimate_columns(self) -> np.ndarray:
+        n = self.n_points
+        return np.arange(2 * n, 3 * n)  # the Z-hat columns of the class docstring's layout
+
+    def _estimate_error(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """The mean relative inverse-depth error (:func:`vsenvs.envs.observers.relative_error`)."""
+        return float(relative_error(estimate, truth))
 
     def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
         """(sigma_min, d sigma_min / d v (3,)) of the observer model at the current measured points, for a linear

@@ -77,6 +77,22 @@ class RadiusEstimationEnv(VisualServoEnv):
         return observers.radius_estimation(self.observer, self.structure_model, self._radius, self._meas.s,
                                            self._meas.visible, self._last_twist[:3])
 
+    # -------------------------------------------------------------- agent estimation
+    #: bounds of a predicted inverse radius chi = 1/R (1/m): radii under 1 cm are not predicted.
+    prediction_range: ClassVar[tuple[float, float]] = (0.0, 100.0)
+
+    def _prediction_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction: chi = 1/R (1,), 1/m, in [0, 100] (``prediction_range``)."""
+        lo, hi = self.prediction_range
+        return np.array([lo]), np.array([hi])
+
+    def _estimate_columns(self) -> np.ndarray:
+        return np.array([3])  # R-hat, in both subclasses' layouts
+
+    def _estimate_error(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """The relative error |chi-hat - chi| / chi (:func:`vsenvs.envs.observers.relative_error`)."""
+        return float(observers.relative_error(estimate, truth))
+
     def observability(self, v: np.ndarray) -> tuple[float, np.ndarray]:
         """(sigma_min, d sigma_min / d v (3,)) of the structure model at the last measurement, for a linear velocity
         v (3,) in m/s."""

@@ -161,6 +161,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
         self._u_prev = np.zeros(6)
         self._applied_prev = np.zeros(6)
         self._imu_mean = np.zeros(6)
+        self._imu_samples = np.zeros((self.imu_substeps, 6))
         self._pose_meas: np.ndarray | None = None
         # The truth is constant over the episode: packed once (as info["true_value"]).
         self._true_bRc = self.imu.bRc
@@ -221,6 +222,7 @@ class VisualInertialCalibEnv(VisualServoEnv):
         self._applied_prev = realised[-1].copy()
         self._u_prev = u_new
         self._imu_mean = np.add.reduce(readings / n, axis=0)
+        self._imu_samples = readings
         self._summary = None
         return np.add.reduce(realised / n, axis=0), meas
 
@@ -229,20 +231,69 @@ class VisualInertialCalibEnv(VisualServoEnv):
         """The estimate and its errors at the current state, computed once per step (reset and step invalidate it;
         the reward, the estimation, the observation and the info all read it)."""
         if self._summary is None:
-            est, imu = self.observer.estimate, self.imu
+            est = self.observer.estimate
             estimate = _pack(est.bRc, est.gyro_bias, est.accel_bias)
-            rot_err = rotation_error_deg(self._true_bRc, est.bRc)
-            gyro_err = float(np.linalg.norm(est.gyro_bias - self._truth[3:6]))
-            accel_err = float(np.linalg.norm(est.accel_bias - self._truth[6:]))
-            errors = (rot_err / ROTATION_SCALE_DEG, gyro_err / (np.sqrt(3.0) * imu.gyro_bias_std),
-                      accel_err / (np.sqrt(3.0) * imu.accel_bias_std))
+            errors, rot_err, gyro_err, accel_err = self._errors_of(est.bRc, est.gyro_bias, est.accel_bias,
+                                                                   self._true_bRc, self._truth)
             self._summary = _StepSummary(estimate, errors, rot_err, gyro_err, accel_err, float(self.observer.delta),
                                          float(self.observer.k3_current))
         return self._summary
 
+    def _errors_of(self, bRc: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray, true_bRc: np.ndarray,
+                   truth: np.ndarray) -> tuple[tuple[float, float, float], float, float, float]:
+        """``((e_R, e_g, e_a), rotation error deg, gyro bias error rad/s, accel bias error m/s^2)`` of an estimate
+        (R^B_C (3, 3), biases (3,)) against the true R^B_C (3, 3) and the packed truth (9,): the error measure of
+        the class docstring (observer and agent alike)."""
+        imu = self.imu
+        rot_err = rotation_error_deg(true_bRc, bRc)
+        gyro_err = float(np.linalg.norm(gyro_bias - truth[3:6]))
+        accel_err = float(np.linalg.norm(accel_bias - truth[6:]))
+        errors = (rot_err / ROTATION_SCALE_DEG, gyro_err / (np.sqrt(3.0) * imu.gyro_bias_std),
+                  accel_err / (np.sqrt(3.0) * imu.accel_bias_std))
+        return errors, rot_err, gyro_err, accel_err
+
+    def _packed_errors(self, estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float, float]:
+        """The normalised errors (e_R, e_g, e_a) of a packed estimate (9,) against a packed truth (9,) (theta-u in
+        degrees, gyro bias, accelerometer bias: ``info["estimate"]``'s layout)."""
+        return self._errors_of(exp_so3(np.radians(estimate[:3])), estimate[3:6], estimate[6:],
+                               exp_so3(np.radians(truth[:3])), truth)[0]
+
     def _errors(self) -> tuple[float, float, float]:
-        """The normalised errors (e_R, e_g, e_a) of the class docstring."""
+        """The normalised errors (e_R, e_g, e_a) of the class docstring: of the observer's estimate, or with
+        ``estimator="agent"`` of the step's prediction."""
+        if self.estimator == "agent":
+            return self._packed_errors(self._scored_prediction, self._scored_target)
         return self._step_summary().errors
+
+    # ------------------------------------------------------------------ agent estimation
+    def _prediction_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prediction: packed as ``info["estimate"]`` (9,), the theta-u vector of R^B_C (rotation vector,
+        degrees, in [-30, 30]), the gyro bias (rad/s, [-1, 1]) and the accelerometer bias (m/s^2, [-5, 5])."""
+        high = np.concatenate([np.full(3, 30.0), np.full(3, 1.0), np.full(3, 5.0)])
+        return -high, high
+
+    def _estimate_columns(self) -> np.ndarray:
+        return np.arange(6, 17)  # the estimate, the observer's excitation estimate and its gain
+
+    def _agent_feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every IMU sample of the step (n x 6: gyro rad/s in [-10, 10], accelerometer m/s^2 in [-50, 50]), which
+        the observer integrates one by one (the feature vector states their mean)."""
+        n = max(1, int(round(self.dt * self.imu_rate)))  # imu_substeps, set (and checked) after the spaces
+        high = np.tile(np.concatenate([np.full(3, 10.0), np.full(3, 50.0)]), n)
+        return -high, high
+
+    def _agent_features(self, meas: Measurement) -> np.ndarray:
+        return self._imu_samples.reshape(-1)
+
+    def _estimate_error(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """``max(e_R, e_g, e_a)`` of the class docstring."""
+        return max(self._packed_errors(estimate, truth))
+
+    def _estimation_cost(self, estimate: np.ndarray, truth: np.ndarray) -> float:
+        """The negated rotation, gyro-bias and accelerometer-bias terms, ``sum_i w_i min(e_i, 2)``."""
+        w = self.reward_weights
+        e_r, e_g, e_a = self._packed_errors(estimate, truth)
+        return w["rotation"] * min(e_r, 2.0) + w["gyro_bias"] * min(e_g, 2.0) + w["accel_bias"] * min(e_a, 2.0)
 
     def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
         w = self.reward_weights
