@@ -529,6 +529,9 @@ def _make_venv(config: TrainConfig, vec_env: str, robot: str | None = None) -> A
         venv.seed(config.seed)  # copy i starts from seed + i, as make_vec_env seeds env i
         return venv
     cls = DummyVecEnv if vec_env == "dummy" else SubprocVecEnv
+    if config.env_kwargs.get("estimator") == "agent":  # the Dict action as one Box (then the residual, if any)
+        return make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, env_kwargs=dict(config.env_kwargs),
+                            vec_env_cls=cls, wrapper_class=_AgentWrapper(config))
     if config.residual is None:
         return make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, env_kwargs=dict(config.env_kwargs),
                             vec_env_cls=cls)
@@ -538,6 +541,25 @@ def _make_venv(config: TrainConfig, vec_env: str, robot: str | None = None) -> A
                         vec_env_cls=cls, wrapper_class=ResidualWrapper,
                         wrapper_kwargs={"baseline": config.residual, "scale": float(config.residual_scale),
                                         **_residual_kwargs(config)})
+
+
+class _AgentWrapper:
+    """The wrapper of each copy of an ``estimator=agent`` run: :class:`vsenvs.wrappers.FlatPrediction`, then the
+    residual of ``<algo>+<baseline>`` (a picklable callable, for SubprocVecEnv)."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        self.config = config
+
+    def __call__(self, env: Any) -> Any:
+        from vsenvs.wrappers import FlatPrediction
+
+        env = FlatPrediction(env)
+        config = self.config
+        if config.residual is None:
+            return env
+        from agents.residual import ResidualWrapper
+
+        return ResidualWrapper(env, config.residual, float(config.residual_scale), **_residual_kwargs(config))
 
 
 def _residual_kwargs(config: TrainConfig) -> dict[str, Any]:

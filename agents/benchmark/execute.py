@@ -56,8 +56,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.benchmark.plan import BASELINE_MARKER, BENCHMARK_SCHEMA, TRIAL_MARKER, TRIAL_SETTINGS, BenchmarkPlan
-from agents.envs import env_slug
+from agents.benchmark.plan import (
+    BASELINE_MARKER,
+    BENCHMARK_SCHEMA,
+    TRIAL_MARKER,
+    TRIAL_SETTINGS,
+    BenchmarkPlan,
+    row_slug,
+)
 from agents.train import EPISODE_LOG, TrainArgs, list_checkpoints
 
 __all__ = ["curve_checkpoints", "run_trial", "run_baselines", "run_tasks"]
@@ -260,14 +266,15 @@ def _tasks(plan: BenchmarkPlan) -> list[dict[str, Any]]:
     for t in plan.trials:
         tasks.append({"kind": "trial", "out": str(plan.out), "folder": t.folder, "env_id": t.env_id,
                       "algo": t.algo, "seed": t.seed, "timesteps": t.timesteps, "episodes": plan.episodes,
-                      "eval_seed": plan.eval_seed, "env_kwargs": plan.env_kwargs, "hyperparams": plan.hyperparams,
+                      "eval_seed": plan.eval_seed, "env_kwargs": plan.row_env_kwargs(t.row),
+                      "hyperparams": {**plan.hyperparams, **dict(t.hyperparams)},
                       "curve_points": plan.curve_points, "curve_episodes": plan.curve_episodes,
                       "command": plan.command})
     # The baseline evaluations after the trials: short tasks fill the gaps left by the long ones.
-    for env_id, specs in plan.baselines.items():
-        tasks.append({"kind": "baselines", "out": str(plan.out), "folder": f"baselines/{env_slug(env_id)}",
-                      "env_id": env_id, "specs": specs, "episodes": plan.episodes, "eval_seed": plan.eval_seed,
-                      "env_kwargs": plan.env_kwargs, "command": plan.command})
+    for row, specs in plan.baselines.items():
+        tasks.append({"kind": "baselines", "out": str(plan.out), "folder": f"baselines/{row_slug(row)}",
+                      "env_id": plan.rows.get(row, (row, {}))[0], "specs": specs, "episodes": plan.episodes,
+                      "eval_seed": plan.eval_seed, "env_kwargs": plan.row_env_kwargs(row), "command": plan.command})
     return tasks
 
 

@@ -15,6 +15,7 @@ import dataclasses
 import shlex
 import socket
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,8 @@ __all__ = [
     "BenchmarkPlan",
     "parse_list",
     "parse_seeds",
+    "row_key",
+    "row_slug",
     "check_address",
     "plan_benchmark",
     "build_parser",
@@ -95,19 +98,40 @@ class BenchmarkArgs:
     """Show the live progress (trials done / running / pending, ETA) on stderr."""
 
 
+def row_key(env_id: str, track: Mapping[str, Any] | None = None) -> str:
+    """The row of the tables an environment and a track's env kwargs make: the id itself without a track,
+    ``"vsenvs/PointDepth-v0 [estimator=agent]"`` with one (keys sorted)."""
+    if not track:
+        return env_id
+    return f"{env_id} [{', '.join(f'{k}={v}' for k, v in sorted(track.items()))}]"
+
+
+def row_slug(row: str) -> str:
+    """The folder name of a row: ``"PointDepth-v0"``, ``"PointDepth-v0@estimator=agent"``."""
+    return env_slug(row).replace(" [", "@").replace("]", "").replace(", ", ",")
+
+
 @dataclass(frozen=True)
 class Trial:
-    """One training run of the grid."""
+    """One training run of the grid: an environment with the env kwargs of its grid block (``track``: the row of
+    its own that the tables give it), an algorithm, a seed, a budget, and the block's hyperparameters."""
 
     env_id: str
     algo: str
     seed: int
     timesteps: int
+    track: tuple[tuple[str, Any], ...] = ()
+    hyperparams: tuple[tuple[str, Any], ...] = field(default=(), compare=False)
+
+    @property
+    def row(self) -> str:
+        """The table row of the trial (:func:`row_key`)."""
+        return row_key(self.env_id, dict(self.track))
 
     @property
     def folder(self) -> str:
-        """``trials/<env>/<algo>/seed_<s>`` relative to the benchmark folder."""
-        return f"trials/{env_slug(self.env_id)}/{algo_slug(self.algo)}/seed_{self.seed}"
+        """``trials/<row>/<algo>/seed_<s>`` relative to the benchmark folder (:func:`row_slug`)."""
+        return f"trials/{row_slug(self.row)}/{algo_slug(self.algo)}/seed_{self.seed}"
 
 
 @dataclass
@@ -116,6 +140,7 @@ class BenchmarkPlan:
 
     out: Path
     trials: list[Trial]
+    #: the baseline specs of each row (:attr:`Trial.row`)
     baselines: dict[str, list[str]]
     episodes: int
     eval_seed: int
@@ -129,10 +154,17 @@ class BenchmarkPlan:
     curve_points: int = 5
     curve_episodes: int = 5
 
+    #: the environment id and the track env kwargs of each row
+    rows: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=dict)
+
     @property
     def env_ids(self) -> list[str]:
-        """The environments, in the order of the trials."""
-        return list(dict.fromkeys(t.env_id for t in self.trials))
+        """The rows (an environment, or an environment and a track: :func:`row_key`), in the order of the trials."""
+        return list(dict.fromkeys(t.row for t in self.trials))
+
+    def row_env_kwargs(self, row: str) -> dict[str, Any]:
+        """The env kwargs of a row's tasks: the benchmark's, updated by its track's."""
+        return {**self.env_kwargs, **self.rows.get(row, (row, {}))[1]}
 
     @property
     def algos(self) -> list[str]:
@@ -264,34 +296,48 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
         blocks = [{"envs": get("envs", None), "algos": get("algos", "ppo")}]
     else:
         blocks = cfg["grid"]
-        if not isinstance(blocks, list) or not all(isinstance(b, dict) and set(b) <= {"envs", "algos"}
-                                                   for b in blocks):
-            raise ValueError(f"--config {args.config!r}: grid must be a list of {{envs: [...], algos: [...]}}")
-    pairs: list[tuple[str, str]] = []
+        keys = {"envs", "algos", "env_kwargs", "hyperparams"}
+        if not isinstance(blocks, list) or not all(isinstance(b, dict) and set(b) <= keys for b in blocks):
+            raise ValueError(f"--config {args.config!r}: grid must be a list of {{envs: [...], algos: [...]}} "
+                             "blocks (with optional env_kwargs: {...}, a track of its own, and hyperparams: {...})")
+    cells: list[tuple[str, str, dict[str, Any], dict[str, Any]]] = []
     for block in blocks:
         # a block without envs: the v0 suite (the committed run; the -v1 ids are named explicitly)
         envs = parse_list(block["envs"], "--envs") if block.get("envs") is not None else list(ids_of_version(0))
         algos = parse_list(block.get("algos") or "ppo", "--algos")
+        track, block_hp = block.get("env_kwargs") or {}, block.get("hyperparams") or {}
+        for name, value in (("env_kwargs", track), ("hyperparams", block_hp)):
+            if not isinstance(value, dict):
+                raise ValueError(f"--config {args.config!r}: a grid block's {name} must be a mapping, got {value!r}")
         for env_id in envs:
             for algo in algos:
-                if (env_id, algo) not in pairs:
-                    pairs.append((env_id, algo))
+                same = [h for e, a, t, h in cells if (e, a, t) == (env_id, algo, track)]
+                if same and same[0] != block_hp:
+                    raise ValueError(f"--config {args.config!r}: two grid blocks train {row_key(env_id, track)} x "
+                                     f"{algo} with different hyperparams ({same[0]} and {block_hp})")
+                if not same:
+                    cells.append((env_id, algo, dict(track), dict(block_hp)))
     trials: list[Trial] = []
     baselines_of: dict[str, list[str]] = {}
-    for env_id, algo in pairs:
+    rows: dict[str, tuple[str, dict[str, Any]]] = {}
+    for env_id, algo, track, block_hp in cells:
         parse_algo_spec(algo)
-        targs = TrainArgs(env=env_id, algo=algo, timesteps=timesteps, seed=seeds[0], env_kwargs=env_kwargs,
-                          hyperparams=hyperparams, eval_episodes=episodes, eval_seed=eval_seed,
-                          baselines=None if env_id not in baselines_of else [], progress_bar=False)
+        row = row_key(env_id, track)
+        targs = TrainArgs(env=env_id, algo=algo, timesteps=timesteps, seed=seeds[0],
+                          env_kwargs={**env_kwargs, **track}, hyperparams={**hyperparams, **block_hp},
+                          eval_episodes=episodes, eval_seed=eval_seed,
+                          baselines=None if row not in baselines_of else [], progress_bar=False)
         try:
             plan = plan_run(targs, check_folder=False)
         except ValueError as exc:
-            raise ValueError(f"{env_id} x {algo}: {exc}") from exc
-        if env_id not in baselines_of:
-            baselines_of[env_id] = list(plan.eval_specs)
+            raise ValueError(f"{row} x {algo}: {exc}") from exc
+        if row not in baselines_of:
+            baselines_of[row] = list(plan.eval_specs)
+            rows[row] = (plan.config.env, dict(track))
         for s in seeds:
             config = plan.config if s == seeds[0] else resolve_config(dataclasses.replace(targs, seed=s))
-            trials.append(Trial(env_id=plan.config.env, algo=algo, seed=s, timesteps=config.n_timesteps))
+            trials.append(Trial(env_id=plan.config.env, algo=algo, seed=s, timesteps=config.n_timesteps,
+                                track=tuple(sorted(track.items())), hyperparams=tuple(sorted(block_hp.items()))))
     address = check_address(args.address) if args.address else None
     if workers > 1 or address:
         try:
@@ -311,7 +357,8 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
                              "--out")
     settings = {"episodes": episodes, "eval_seed": eval_seed, "env_kwargs": env_kwargs, "hyperparams": hyperparams,
                 "curve_points": curve_points, "curve_episodes": curve_episodes}
-    return BenchmarkPlan(out=out, trials=trials, baselines=baselines_of, episodes=episodes, eval_seed=eval_seed,
+    return BenchmarkPlan(out=out, trials=trials, baselines=baselines_of, rows=rows, episodes=episodes,
+                         eval_seed=eval_seed,
                          env_kwargs=env_kwargs, hyperparams=hyperparams, workers=workers, address=address,
                          resume=bool(args.resume), command=command if command is not None else shlex.join(sys.argv),
                          settings=settings, curve_points=curve_points, curve_episodes=curve_episodes)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.benchmark.plan import row_slug
 from agents.benchmark.statistics import RETURN_MARGIN, with_success_scores
 from agents.envs import env_slug
 
@@ -151,7 +152,7 @@ def _env_results(results: Mapping[str, Any], out: Path, env_id: str) -> dict[str
     in the form agents.report tabulates."""
     from agents.report import load_results
 
-    folder = out / "baselines" / env_slug(env_id) / "report"
+    folder = out / "baselines" / row_slug(env_id) / "report"
     try:
         merged = load_results(folder)
     except ValueError:

@@ -32,8 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.benchmark.plan import BENCHMARK_SCHEMA, BenchmarkPlan
-from agents.envs import env_slug
+from agents.benchmark.plan import BENCHMARK_SCHEMA, BenchmarkPlan, row_slug
 
 __all__ = ["BOOTSTRAP_REPS", "RETURN_MARGIN", "normalized_score", "return_score_rule", "success_score", "env_scores",
            "with_success_scores", "aggregate"]
@@ -196,7 +195,7 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
     norm: dict[str, tuple[float, float, str | None]] = {}
     defined: dict[str, bool] = {}
     for env_id in plan.env_ids:
-        b = markers[f"baselines/{env_slug(env_id)}"]["baselines"]
+        b = markers[f"baselines/{row_slug(env_id)}"]["baselines"]
         best, random_label, best_is_oracle = _best_baseline(b)
         r_rand = b[random_label]["mean_return"] if random_label else math.nan
         r_best = b[best]["mean_return"] if best else math.nan
@@ -211,8 +210,8 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
     trials = []
     for t in plan.trials:
         m = markers[t.folder]
-        r_rand, r_best, _ = norm[t.env_id]
-        trials.append({"env_id": t.env_id, "algo": t.algo, "seed": t.seed, "timesteps": t.timesteps,
+        r_rand, r_best, _ = norm[t.row]
+        trials.append({"env_id": t.row, "algo": t.algo, "seed": t.seed, "timesteps": t.timesteps,
                        "trained_timesteps": m["trained_timesteps"], "mean_return": m["mean_return"],
                        "normalized_score": normalized_score(m["mean_return"], r_rand, r_best),
                        "success_rate": m["success_rate"], "returns": m["returns"],
@@ -235,7 +234,9 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
             if np.all(np.isfinite(scores)):
                 entry["iqm"], entry["ci"] = _iqm_interval(scores)
                 entry["prob_improvement"] = float(metrics.probability_of_improvement(scores, np.ones((1, 1))))
-                if defined[env_id]:  # the suite's return score: over the environments where it is defined
+                # the suite's return score: over the environments where it is defined, without the rows of a
+                # track (estimator=agent, ...), which the per-environment tables give beside the plain rows
+                if defined[env_id] and not plan.rows.get(env_id, (env_id, {}))[1]:
                     matrices.setdefault(algo, {})[env_id] = scores[:, 0]
             else:
                 entry["iqm"], entry["ci"], entry["prob_improvement"] = math.nan, [math.nan, math.nan], math.nan
@@ -266,6 +267,8 @@ def aggregate(plan: BenchmarkPlan, markers: Mapping[str, Mapping[str, Any]]) -> 
             "curve_points": plan.curve_points, "curve_episodes": plan.curve_episodes,
             "env_kwargs": plan.env_kwargs, "hyperparams": plan.hyperparams, "workers": plan.workers,
             "address": plan.address, "bootstrap_reps": BOOTSTRAP_REPS,
+            **({"tracks": {row: track for row, (_, track) in plan.rows.items() if track}}
+               if any(track for _, track in plan.rows.values()) else {}),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **provenance()}
     return with_success_scores({"schema": BENCHMARK_SCHEMA, "metadata": meta, "trials": trials,
                                 "aggregates": aggregates, "suite": suite, "baselines": baselines_out,

@@ -477,3 +477,50 @@ def test_aggregate_success_score_and_a_degenerate_return_score(tmp_path) -> None
     assert (agg_a["success_iqm"], agg_a["success_ci"]) == _iqm_interval(np.array([[0.5], [1.0], [1.5]]) * 0.6 / 0.6)
     assert math.isfinite(results["aggregates"][1]["iqm"])  # the number is kept in results.json ...
     assert results["suite"][0]["envs"] == ["vsenvs/A-v0"]  # ... but not aggregated over the suite
+
+
+def test_a_grid_block_with_env_kwargs_is_a_track_of_its_own(tmp_path):
+    """PointDepth-v0 in the observer mode and with estimator=agent: two rows, each with its own trials, baselines
+    (run with the track's env kwargs: in the agent mode the laws predict the observer's estimate) and table rows;
+    the suite score is over the plain rows only."""
+    cfg = tmp_path / "grid.yml"
+    cfg.write_text(yaml.safe_dump({
+        "seeds": "0", "timesteps": 128, "episodes": 2, "curve_points": 0, "env_kwargs": {"robot": "free"},
+        "hyperparams": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
+        "grid": [{"envs": ["vsenvs/PointDepth-v0"], "algos": ["ppo"]},
+                 {"envs": ["vsenvs/PointDepth-v0"], "algos": ["ppo"], "env_kwargs": {"estimator": "agent"},
+                  "hyperparams": {"n_epochs": 2}}]}))
+    out = tmp_path / "b"
+    plan = plan_benchmark(BenchmarkArgs(out=str(out), config=str(cfg)))
+    agent_row = "vsenvs/PointDepth-v0 [estimator=agent]"
+    assert plan.env_ids == ["vsenvs/PointDepth-v0", agent_row]
+    assert [t.folder for t in plan.trials] == ["trials/PointDepth-v0/ppo/seed_0",
+                                               "trials/PointDepth-v0@estimator=agent/ppo/seed_0"]
+    assert plan.row_env_kwargs(agent_row) == {"robot": "free", "estimator": "agent"}
+    results = run_benchmark(BenchmarkArgs(out=str(out), config=str(cfg), progress=False))
+    assert [t["env_id"] for t in results["trials"]] == ["vsenvs/PointDepth-v0", agent_row]
+    agent_trial = json.loads((out / plan.trials[1].folder / "trial.json").read_text())
+    assert agent_trial["settings"]["env_kwargs"] == {"robot": "free", "estimator": "agent"}
+    assert agent_trial["settings"]["hyperparams"]["n_epochs"] == 2
+    assert set(results["baselines"]) == {"vsenvs/PointDepth-v0", agent_row}
+    assert (out / "baselines" / "PointDepth-v0@estimator=agent" / "report" / "results.json").is_file()
+    # the agent mode's laws predict the observer's estimate: their success comes one step later at most
+    plain = results["baselines"]["vsenvs/PointDepth-v0"]["policies"]["active-sfm"]
+    agent = results["baselines"][agent_row]["policies"]["active-sfm"]
+    assert plain["success_rate"] == agent["success_rate"] == 1.0
+    (suite,) = results["suite"]
+    assert suite["envs"] == ["vsenvs/PointDepth-v0"]
+    assert results["metadata"]["tracks"] == {agent_row: {"estimator": "agent"}}
+    assert "PointDepth-v0 [estimator=agent]" in (out / "report.md").read_text()
+
+
+def test_grid_blocks_that_disagree_on_hyperparams_are_refused(tmp_path):
+    cfg = tmp_path / "grid.yml"
+    cfg.write_text(yaml.safe_dump({"grid": [{"envs": ["vsenvs/PointDepth-v0"], "hyperparams": {"n_epochs": 1}},
+                                            {"envs": ["vsenvs/PointDepth-v0"], "hyperparams": {"n_epochs": 2}}]}))
+    with pytest.raises(ValueError, match="different hyperparams"):
+        plan_benchmark(BenchmarkArgs(out=str(tmp_path / "b"), config=str(cfg)))
+    cfg.write_text(yaml.safe_dump({"grid": [{"envs": ["vsenvs/PointDepth-v0"], "env_kwargs": "agent"}]}))
+    with pytest.raises(ValueError, match="env_kwargs must be a mapping"):
+        plan_benchmark(BenchmarkArgs(out=str(tmp_path / "b"), config=str(cfg)))
+    assert not (tmp_path / "b").exists()
