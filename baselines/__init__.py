@@ -28,6 +28,10 @@ Baselines (name: law; environments; when it is an oracle):
   projection operator; IBVSReach, ActiveIBVS; oracle with ``depth="true"``.
 * ``active-sfm``: the active structure-from-motion law with a centring rotation; PointDepth, SphereRadius,
   CylinderRadius, PlaneStructure; never an oracle.
+* ``active-mpc``: receding-horizon maximisation of the information accumulated over H steps (its smallest
+  eigenvalue or log-determinant) by the cross-entropy method over compiled predicted feature and structure dynamics,
+  at the speed budget of ``active-sfm``, same rotation; PointDepth, SphereRadius, CylinderRadius, PlaneStructure
+  (points); never an oracle.
 * ``constant-velocity``: the active law's initial velocity held constant, same rotation; the same environments
   and DenseDepth.
 * ``active-dense``: translation along the top eigenvector of the dense observer's mean observability form, with
@@ -55,6 +59,7 @@ from baselines._base import ALL_ENVS, BaselinePolicy, finish_episode, play_episo
 from baselines.active import ActiveSfMPolicy, ConstantVelocityPolicy, RandomPolicy, VIExcitationPolicy
 from baselines.dense import ActiveDensePolicy
 from baselines.mobile import MobileIBVSPolicy
+from baselines.mpc import ActiveMPCPolicy
 from baselines.photometric import PhotometricVSPolicy
 from baselines.servo import (
     HybridVSPolicy,
@@ -84,7 +89,7 @@ __all__ = [
 _CLASSES: dict[str, type[BaselinePolicy]] = {
     cls.name: cls
     for cls in (IBVSPolicy, PBVSPolicy, HybridVSPolicy, IBVSActivePolicy, IBVSPIPolicy, IBVSFeedforwardPolicy,
-                ActiveSfMPolicy, ConstantVelocityPolicy,
+                ActiveSfMPolicy, ActiveMPCPolicy, ConstantVelocityPolicy,
                 VIExcitationPolicy, MobileIBVSPolicy, ActiveDensePolicy, GoToGoalPolicy, DWAPolicy, ActiveSLAMPolicy,
                 PhotometricVSPolicy, RandomPolicy)
 }
