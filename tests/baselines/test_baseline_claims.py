@@ -13,7 +13,9 @@ How each figure is checked, with the confidence its seed count allows:
   measured median (between the order statistics ``x_(l)`` and ``x_(n + 1 - l)``, l the largest index with
   ``P(Bin(n, 1/2) < l) <= 0.025``);
 * "A vs B" comparisons of medians: the two 95 % intervals do not overlap, in the stated direction;
-* figures from two fixed seeds (VisualInertialCalib): equal to the page's within one unit of its last digit.
+* figures from two fixed seeds (VisualInertialCalib): equal to the page's within one unit of its last digit;
+* "A below B on k of n seeds" (paired, the same episodes): k must be at least the smallest count a one-sided sign
+  test finds significant at 5 % (15 of 20), and every seed stated equal must be equal.
 """
 
 from __future__ import annotations
@@ -40,6 +42,9 @@ CLAIMS = {
            "3.72 s (both 100 %) |",
     "active": "| `ActiveIBVS-v0`, 50 seeds | `ibvs-active` vs `ibvs` (estimated depth) | median final estimation "
               "error < 1e-4 vs 0.0081, median final task error 0.0044 vs 0.0041 |",
+    "mpc": "| `PointDepth-v0`, `CylinderRadius-v0`, `PlaneStructure-v0`, 20 seeds from 1000 | `active-mpc` vs "
+           "`active-sfm` | integral of the estimation error smaller on 20, 20 and 18 of the 20 seeds (paired); "
+           "identical episodes on `SphereRadius-v0` |",
     "vi": "| `VisualInertialCalib-v0` (free camera) | `vi-excitation` | camera-to-IMU rotation error 3.05 / 5.85 deg "
           "-> 0.010 / 0.004 deg in 40 s (`tests/baselines`, seeds 0 and 1) |",
 }
@@ -130,6 +135,46 @@ def test_active_sfm_reaches_the_depth_in_1_28_s_against_3_72_s_for_constant_velo
     assert intervals["active-sfm"][0] <= 1.28 <= intervals["active-sfm"][1]
     assert intervals["constant-velocity"][0] <= 3.72 <= intervals["constant-velocity"][1]
     assert intervals["active-sfm"][1] < intervals["constant-velocity"][0]
+
+
+def sign_test_count(n: int) -> int:
+    """The smallest k with P(K >= k | n, 1/2) <= 0.05: k of n paired wins that a one-sided sign test finds
+    significant at 5 %."""
+    return min(k for k in range(n + 1) if 1.0 - binomial_cdf(k - 1, n, 0.5) <= 0.05)
+
+
+def error_integrals(env, policy, seeds) -> np.ndarray:
+    """``sum_{k >= 1} e_k dt`` of the estimation error of each episode (agents.evaluate's integral)."""
+    out = []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        policy.reset(seed=seed)
+        total = 0.0
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs, info=info)[0])
+            total += info["estimation_error"] * env.unwrapped.dt
+            if terminated or truncated:
+                break
+        out.append(total)
+    return np.array(out)
+
+
+def test_active_mpc_integrates_less_estimation_error_than_active_sfm_on_the_same_episodes() -> None:
+    seeds = range(1000, 1020)
+    need = sign_test_count(20)
+    assert need == 15
+    for name, stated in (("PointDepth", 20), ("CylinderRadius", 20), ("PlaneStructure", 18), ("SphereRadius", None)):
+        env = gym.make(f"vsenvs/{name}-v0")
+        mpc = error_integrals(env, make_baseline("active-mpc", env), seeds)
+        sfm = error_integrals(env, make_baseline("active-sfm", env), seeds)
+        env.close()
+        k = int(np.sum(mpc < sfm))
+        print(f"{name}-v0 (panda): active-mpc's integral below active-sfm's on {k} of 20 seeds (median "
+              f"{np.median(mpc):.3f} vs {np.median(sfm):.3f} s)")
+        if stated is None:
+            assert np.array_equal(mpc, sfm), "the sphere's episodes are stated identical"
+        else:
+            assert k >= need, f"{name}: {k} of 20 is not significant (the page states {stated})"
 
 
 def test_ibvs_active_ends_with_an_estimate_below_1e_4_at_the_task_error_of_ibvs() -> None:
