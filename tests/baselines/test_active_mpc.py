@@ -194,6 +194,10 @@ def test_it_serves_the_estimation_ids_of_both_versions():
     expected = {i for i in ids_of_kind("estimation")}
     assert set(ActiveMPCPolicy.supported_envs) == expected
     assert {f"vsenvs/{n}-v{v}" for n in ESTIMATION for v in (0, 1)} <= expected
+    env = gym.make("vsenvs/PlaneStructure-v1", robot="free")
+    info, _ = play_episode(env, make_baseline("active-mpc", env), 0)
+    env.close()
+    assert info["is_success"]
 
 
 def test_the_spec_round_trips(envs):
