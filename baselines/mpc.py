@@ -74,7 +74,7 @@ class ActiveMPCPolicy(_SpeedPolicy):
         elites: best sequences the distribution is refitted to (integer in [1, samples]; default samples // 8, at
             least 1: 8 of 64).
         blocks: the horizon is cut into this many segments of (nearly) equal length, each with one direction (move
-            blocking: 3 blocks parameters instead of 3 H; integer in [1, horizon]).
+            blocking: 3 x blocks parameters instead of 3 x H; integer in [1, horizon]).
         objective: ``"min-eig"`` (default) or ``"log-det"``.
         speed: |v| in m/s (default the env's ``max_linear_velocity``).
         direction: the initial mean direction (default that of ``active-sfm``).
