@@ -2,8 +2,8 @@
 (docs/maths.md#receding-horizon; docs/baselines.md#active-mpc-measured).
 
 The active-SfM law (``active-sfm``, Spica et al., IEEE T-RO 2014) climbs the *instantaneous* observability
-``sigma_min(Omega Omega^T)`` along its gradient; the extension to a horizon is the open problem that work names.
-This planner optimises the information accumulated over a horizon of H control periods instead, by sampling
+``sigma_min(Omega Omega^T)`` along its gradient, which may stop in local optima of that figure. This planner
+optimises the information accumulated over a horizon of H control periods instead, by sampling
 sequences of velocity directions and predicting, with compiled models (:mod:`baselines.mpc_kernels`), how the
 measured features and the estimated structure move under them. It re-plans at every step (receding horizon) and
 applies the first velocity of the best sequence found.
