@@ -143,19 +143,27 @@ def sign_test_count(n: int) -> int:
     return min(k for k in range(n + 1) if 1.0 - binomial_cdf(k - 1, n, 0.5) <= 0.05)
 
 
-def error_integrals(env, policy, seeds) -> np.ndarray:
-    """``sum_{k >= 1} e_k dt`` of the estimation error of each episode (agents.evaluate's integral)."""
+def error_integrals(env, policy, seeds, times: list | None = None) -> np.ndarray:
+    """``sum_{k >= 1} e_k dt`` of the estimation error of each episode (agents.evaluate's integral); with ``times``,
+    each episode's time to the estimation tolerance (agents.evaluate's convergence time) is appended to it."""
+    from agents.evaluate import convergence_time
+
     out = []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
         policy.reset(seed=seed)
         total = 0.0
+        t, e = [info["time"]], [info["estimation_error"]]
         while True:
             obs, _, terminated, truncated, info = env.step(policy.predict(obs, info=info)[0])
             total += info["estimation_error"] * env.unwrapped.dt
+            t.append(info["time"])
+            e.append(info["estimation_error"])
             if terminated or truncated:
                 break
         out.append(total)
+        if times is not None:
+            times.append(convergence_time(t, e, env.unwrapped.estimation_tolerance))
     return np.array(out)
 
 
@@ -163,11 +171,18 @@ def test_active_mpc_integrates_less_estimation_error_than_active_sfm_on_the_same
     seeds = range(1000, 1020)
     need = sign_test_count(20)
     assert need == 15
+    # the README's median times to the tolerance (s): active-sfm, active-mpc
+    readme = {"PointDepth": (1.18, 1.12), "SphereRadius": (0.84, 0.84), "CylinderRadius": (0.84, 0.84),
+              "PlaneStructure": (1.24, 1.22)}
     for name, stated in (("PointDepth", 20), ("CylinderRadius", 20), ("PlaneStructure", 18), ("SphereRadius", None)):
         env = gym.make(f"vsenvs/{name}-v0")
-        mpc = error_integrals(env, make_baseline("active-mpc", env), seeds)
-        sfm = error_integrals(env, make_baseline("active-sfm", env), seeds)
+        t_mpc: list[float] = []
+        t_sfm: list[float] = []
+        mpc = error_integrals(env, make_baseline("active-mpc", env), seeds, t_mpc)
+        sfm = error_integrals(env, make_baseline("active-sfm", env), seeds, t_sfm)
         env.close()
+        assert np.median(t_sfm) == pytest.approx(readme[name][0], abs=0.005), name
+        assert np.median(t_mpc) == pytest.approx(readme[name][1], abs=0.005), name
         k = int(np.sum(mpc < sfm))
         print(f"{name}-v0 (panda): active-mpc's integral below active-sfm's on {k} of 20 seeds (median "
               f"{np.median(mpc):.3f} vs {np.median(sfm):.3f} s)")
