@@ -1,5 +1,5 @@
 """``pip install vsenvs`` (no extra) gives working environments and baselines: nothing in vsenvs or baselines may
-import what only the ``train``/``ray``/``docs`` extras install."""
+import what only the ``train``/``jax``/``ray``/``docs`` extras install."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import subprocess
 import sys
 import textwrap
 
-EXTRAS_ONLY = ("torch", "stable_baselines3", "tensorboard", "matplotlib", "tqdm", "rich", "rliable", "ray", "pandas",
-               "PIL", "mkdocs")
+EXTRAS_ONLY = ("torch", "stable_baselines3", "sb3_contrib", "sbx", "jax", "flax", "tensorboard", "matplotlib", "tqdm",
+               "rich", "rliable", "ray", "pandas", "PIL", "mkdocs")
 
 
 def test_environments_and_baselines_run_without_the_extras():
