@@ -2,8 +2,9 @@
 
 Policy specs:
 
-* ``ppo:path/to/model.zip``, ``sac:...``, ``td3:...``: a trained model. VecNormalize statistics saved next to it are
-  applied to the observations: for a checkpoint ``<prefix>_<N>_steps.zip`` the file
+* ``ppo:path/to/model.zip``, ``sac:...``, ``td3:...``, ``tqc:...``, ``crossq:...``: a trained model, of either
+  backend (:data:`BACKENDS`: the one that saved it is read from the file, :func:`model_backend`). VecNormalize
+  statistics saved next to it are applied to the observations: for a checkpoint ``<prefix>_<N>_steps.zip`` the file
   ``<prefix>_vecnormalize_<N>_steps.pkl`` (CheckpointCallback's naming), otherwise ``<stem>_vecnormalize.pkl`` or
   ``vecnormalize.pkl`` in the same folder.
 * ``ppo+ibvs:path/to/model.zip`` (``<algo>+<baseline name>:<path>``): a residual model trained on top of that
@@ -30,6 +31,10 @@ import baselines
 
 __all__ = [
     "ALGOS",
+    "OFF_POLICY_ALGOS",
+    "BACKENDS",
+    "JAX_EXTRA",
+    "model_backend",
     "PolicySpec",
     "parse_policy_spec",
     "split_policy_list",
@@ -42,21 +47,72 @@ __all__ = [
     "load_policy",
 ]
 
-#: Algorithms of trained models (``<algo>:<path>`` specs and ``train.py --algo``).
-ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
+#: Algorithms of trained models (``<algo>:<path>`` specs and ``train.py --algo``): PPO, SAC and TD3 of
+#: stable-baselines3, TQC and CrossQ of sb3-contrib (torch backend), or their ports in sbx (jax backend).
+ALGOS: tuple[str, ...] = ("ppo", "sac", "td3", "tqc", "crossq")
+
+#: The off-policy algorithms of :data:`ALGOS` (replay buffer; HER on the goal observations).
+OFF_POLICY_ALGOS: tuple[str, ...] = ("sac", "td3", "tqc", "crossq")
+
+#: Learning backends: ``"torch"`` (stable-baselines3 and sb3-contrib) and ``"jax"`` (sbx, the optional extra
+#: ``vsenvs[jax]``).
+BACKENDS: tuple[str, ...] = ("torch", "jax")
+
+#: ``custom_objects`` of loading an off-policy model to act only (:class:`ModelPolicy`).
+_NO_REPLAY = {"replay_buffer_class": None, "replay_buffer_kwargs": {}, "buffer_size": 1}
+
+#: How to install the jax backend.
+JAX_EXTRA = "pip install 'vsenvs[jax]'"
 
 _CHECKPOINT = re.compile(r"^(?P<prefix>.*)_(?P<steps>\d+)_steps$")
 
 
-def algo_class(algo: str) -> type:
-    """The stable-baselines3 class of ``algo`` (one of :data:`ALGOS`); ValueError listing them otherwise."""
+def algo_class(algo: str, backend: str = "torch") -> type:
+    """The class of ``algo`` (one of :data:`ALGOS`) in ``backend`` (one of :data:`BACKENDS`).
+
+    Raises:
+        ValueError: an unknown algorithm or backend (listing the valid ones), or a backend whose library is not
+            installed (naming the extra that installs it).
+    """
+    key = str(algo).lower()
+    if key not in ALGOS:
+        raise ValueError(f"algo must be one of {', '.join(ALGOS)}; got {algo!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+    if backend == "jax":
+        try:
+            import sbx
+        except ImportError as exc:
+            raise ValueError(f"backend 'jax' needs sbx and jax, which are not installed here ({exc}); install the "
+                             f"extra: {JAX_EXTRA}") from exc
+        return {"ppo": sbx.PPO, "sac": sbx.SAC, "td3": sbx.TD3, "tqc": sbx.TQC, "crossq": sbx.CrossQ}[key]
+    if key in ("tqc", "crossq"):
+        try:
+            import sb3_contrib
+        except ImportError as exc:
+            raise ValueError(f"algo {algo!r} comes from sb3-contrib, which is not installed here ({exc}); install "
+                             "the extra: pip install 'vsenvs[train]'") from exc
+        return {"tqc": sb3_contrib.TQC, "crossq": sb3_contrib.CrossQ}[key]
     from stable_baselines3 import PPO, SAC, TD3
 
-    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
-    key = str(algo).lower()
-    if key not in classes:
-        raise ValueError(f"algo must be one of {', '.join(ALGOS)}; got {algo!r}")
-    return classes[key]
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}[key]
+
+
+def model_backend(path: str | Path) -> str:
+    """The backend (:data:`BACKENDS`) that saved the model file ``path``: ``"jax"`` when the policy class recorded in
+    the zip's ``data`` comes from sbx, else ``"torch"`` (also for a file that cannot be read: loading it then raises
+    the error that names it, :func:`load_model`)."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, OSError, KeyError, ValueError, EOFError):
+        return "torch"
+    policy = data.get("policy_class") if isinstance(data, dict) else None
+    module = str(policy.get("__module__", "")) if isinstance(policy, dict) else ""
+    return "jax" if module.split(".")[0] == "sbx" else "torch"
 
 
 @dataclass(frozen=True)
@@ -199,8 +255,12 @@ class ModelPolicy(EvalPolicy):
             path = path.with_name(path.name + ".zip")
         if not path.is_file():
             raise ValueError(f"policy {spec.text!r}: model file {str(path)!r} does not exist")
-        cls = algo_class(spec.name)
-        self.model = load_model(cls, path)
+        self.backend = model_backend(path)
+        cls = algo_class(spec.name, self.backend)
+        # Evaluation needs no replay buffer: a one-transition plain buffer instead of the saved one (a
+        # HerReplayBuffer would need the training environment to be built)
+        self.model = load_model(cls, path, custom_objects=_NO_REPLAY) if spec.name in OFF_POLICY_ALGOS else \
+            load_model(cls, path)
         model_space, env_space = self.model.observation_space, env.observation_space
         if not _same_space(model_space, env_space):
             raise ValueError(f"policy {spec.text!r} was trained on observations {model_space} but the environment "
@@ -225,7 +285,8 @@ class ModelPolicy(EvalPolicy):
 
     def describe(self) -> dict[str, Any]:
         out = super().describe()
-        out.update({"algo": self.algo, "path": str(self.path), "num_timesteps": int(self.model.num_timesteps),
+        out.update({"algo": self.algo, "backend": self.backend, "path": str(self.path),
+                    "num_timesteps": int(self.model.num_timesteps),
                     "vecnormalize": None if self.stats_path is None else str(self.stats_path)})
         return out
 

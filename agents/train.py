@@ -3,20 +3,25 @@
 ```
 python train.py                                       # the embedded default (see DEFAULT_NOTE)
 python train.py --env vsenvs/IBVSReach-v0 --algo sac --timesteps 200000 --env-kwargs robot=free
+python train.py --env vsenvs/IBVSReach-v0 --algo tqc --backend jax --env-kwargs robot=free obs_mode=goal
 python train.py --hyperparams learning_rate=1e-4 policy_kwargs.net_arch=[128,128] --seed 3
 python train.py --out runs/my_run --resume auto       # continue an interrupted run to its total budget
 ```
 
 Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (the ``default:`` entry updated by the env id's entry,
-then by ``--hyperparams``), read with ``yaml.safe_load``. Every run folder (``runs/<env>_<algo>_<seed>_<timestamp>``
-or ``--out``) holds ``args.yml`` (the arguments), ``config.yml`` (the resolved hyperparameters), ``command.txt``,
-``checkpoints/`` (CheckpointCallback, with VecNormalize statistics and, for SAC/TD3, the replay buffer),
-``tb/`` (TensorBoard), ``model.zip``, ``vecnormalize.pkl`` (if observations are normalized) and ``report/`` (the
-evaluation report of :mod:`agents.report`: the trained policy, ``baselines.default_baselines(env)`` and ``random``
-on the same seeded episodes).
+then by ``--hyperparams``), read with ``yaml.safe_load``. The algorithms are PPO, SAC, TD3 (stable-baselines3), TQC
+and CrossQ (sb3-contrib); ``--backend jax`` trains their JAX ports (sbx, the extra ``vsenvs[jax]``) with the same
+hyperparameter files, run folders, reports and seeding. On goal observations (``--env-kwargs obs_mode=goal``) the
+off-policy algorithms learn with hindsight relabelling (stable-baselines3's ``HerReplayBuffer``,
+:data:`HER_DEFAULTS`) unless ``--hyperparams replay_buffer_class=...`` says otherwise. Every run folder
+(``runs/<env>_<algo>_<seed>_<timestamp>`` or ``--out``) holds ``args.yml`` (the arguments), ``config.yml`` (the
+resolved hyperparameters), ``command.txt``, ``checkpoints/`` (CheckpointCallback, with VecNormalize statistics and,
+for the off-policy algorithms, the replay buffer), ``tb/`` (TensorBoard), ``model.zip``, ``vecnormalize.pkl`` (if
+observations are normalized) and ``report/`` (the evaluation report of :mod:`agents.report`: the trained policy,
+``baselines.default_baselines(env)`` and ``random`` on the same seeded episodes).
 
-Everything that can be wrong with the arguments (env id, env kwargs, algorithm, hyperparameters, baselines, resume
-checkpoint) is checked before the run folder is created and before any training step.
+Everything that can be wrong with the arguments (env id, env kwargs, algorithm, backend, hyperparameters, baselines,
+resume checkpoint) is checked before the run folder is created and before any training step.
 """
 
 from __future__ import annotations
@@ -37,7 +42,16 @@ import yaml
 
 from agents.config import add_dataclass_arguments, dataclass_from_namespace, load_hyperparams, merge_dicts
 from agents.envs import check_env_kwargs, env_slug
-from agents.policies import algo_class, load_model, load_vecnormalize, parse_policy_spec, vecnormalize_path
+from agents.policies import (
+    BACKENDS,
+    OFF_POLICY_ALGOS,
+    algo_class,
+    load_model,
+    load_vecnormalize,
+    model_backend,
+    parse_policy_spec,
+    vecnormalize_path,
+)
 from agents.residual import DEFAULT_SCALE, check_gate, check_penalty, parse_algo_spec
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
 from vsenvs._checks import check_choice, check_int
@@ -49,6 +63,7 @@ __all__ = [
     "TrainResult",
     "RunPlan",
     "DEFAULT_NOTE",
+    "HER_DEFAULTS",
     "resolve_config",
     "plan_run",
     "find_resume_checkpoint",
@@ -73,8 +88,11 @@ class TrainArgs:
     env: str = "vsenvs/PointDepth-v0"
     """Environment id, one of vsenvs.ENV_IDS."""
     algo: str = "ppo"
-    """Algorithm: ppo, sac or td3; '<algo>+<baseline spec>' (ppo+ibvs) learns a residual on top of that baseline
-    (agents/residual.py; scale: the hyperparameter residual_scale, default 0.25)."""
+    """Algorithm: ppo, sac, td3, tqc or crossq; '<algo>+<baseline spec>' (ppo+ibvs) learns a residual on top of that
+    baseline (agents/residual.py; scale: the hyperparameter residual_scale, default 0.25)."""
+    backend: str = "torch"
+    """Learning backend: torch (stable-baselines3, sb3-contrib) or jax (sbx; pip install 'vsenvs[jax]'). Same
+    hyperparameter files, run folders and reports; equal seeds give identical runs on one machine with either."""
     timesteps: int | None = None
     """Total training budget in environment steps (none: n_timesteps of the hyperparameter file)."""
     n_envs: int | None = None
@@ -134,6 +152,8 @@ class TrainConfig:
     policy_kwargs: dict[str, Any]
     algo_kwargs: dict[str, Any]
     source: str
+    backend: str = "torch"
+    """The learning backend (torch or jax)."""
     residual: str | None = None
     residual_scale: float | None = None
     residual_gate: str | None = None
@@ -159,6 +179,8 @@ class TrainConfig:
         for key in ("residual_gate", "residual_penalty"):
             if data[key] is None:
                 del data[key]
+        if data["backend"] == "torch":  # the default backend: config.yml reads as before backends existed
+            del data["backend"]
         return data
 
 
@@ -195,16 +217,62 @@ _SCHEDULE = re.compile(r"^lin_(?P<value>[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?)$"
 _SPECIAL = ("n_timesteps", "n_envs", "normalize", "env_kwargs", "policy", "policy_kwargs", "residual_scale",
             "residual_gate", "residual_penalty")
 
+#: The replay buffer of the off-policy algorithms on goal observations (``obs_mode=goal``), unless
+#: ``replay_buffer_class`` is given: hindsight relabelling with 4 goals per transition drawn from the episode's future
+#: (Andrychowicz et al., 2017); ``copy_info_dict`` because the goal environments compute a relabelled reward from the
+#: transition's info (its non-goal reward terms).
+HER_DEFAULTS: dict[str, Any] = {"replay_buffer_class": "HerReplayBuffer",
+                                "replay_buffer_kwargs": {"n_sampled_goal": 4, "goal_selection_strategy": "future",
+                                                         "copy_info_dict": True}}
 
-def _activation(name: Any) -> Any:
+#: ``replay_buffer_class`` by name (the hyperparameter files are data).
+_REPLAY_BUFFERS = ("ReplayBuffer", "DictReplayBuffer", "HerReplayBuffer")
+
+
+def _activation(name: Any, backend: str = "torch") -> Any:
+    """The activation ``name`` of :data:`_ACTIVATIONS`: a torch module class, or for the jax backend the flax
+    function."""
+    key = str(name).lower()
+    if key not in _ACTIVATIONS:
+        raise ValueError(f"policy_kwargs.activation_fn must be one of {', '.join(_ACTIVATIONS)}; got {name!r}")
+    if backend == "jax":
+        import flax.linen as fnn
+
+        return getattr(fnn, key)
     import torch.nn as nn
 
     table = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU, "gelu": nn.GELU,
              "silu": nn.SiLU, "sigmoid": nn.Sigmoid}
-    key = str(name).lower()
-    if key not in table:
-        raise ValueError(f"policy_kwargs.activation_fn must be one of {', '.join(_ACTIVATIONS)}; got {name!r}")
     return table[key]
+
+
+def _replay_buffer_class(name: Any) -> Any:
+    """The stable-baselines3 replay buffer class named ``name`` (one of :data:`_REPLAY_BUFFERS`)."""
+    import stable_baselines3.common.buffers as buffers
+    from stable_baselines3 import HerReplayBuffer
+
+    if name not in _REPLAY_BUFFERS:
+        raise ValueError(f"hyperparameter replay_buffer_class must be one of {', '.join(_REPLAY_BUFFERS)}; got "
+                         f"{name!r}")
+    return HerReplayBuffer if name == "HerReplayBuffer" else getattr(buffers, name)
+
+
+def _her_defaults(algo: str, obs_mode: Any, hp: dict[str, Any]) -> None:
+    """:data:`HER_DEFAULTS` for an off-policy ``algo`` on goal observations, unless ``replay_buffer_class`` is given
+    (by the file or ``--hyperparams``); ``replay_buffer_kwargs`` given for HER update the defaults. Raises ValueError
+    for HER without ``copy_info_dict`` (the goal environments need the infos to relabel) or HER on other
+    observations."""
+    if obs_mode == "goal" and algo in OFF_POLICY_ALGOS and "replay_buffer_class" not in hp:
+        hp["replay_buffer_class"] = HER_DEFAULTS["replay_buffer_class"]
+        hp["replay_buffer_kwargs"] = merge_dicts(HER_DEFAULTS["replay_buffer_kwargs"],
+                                                 hp.get("replay_buffer_kwargs") or {})
+    if hp.get("replay_buffer_class") == "HerReplayBuffer":
+        if obs_mode != "goal":
+            raise ValueError(f"hyperparameter replay_buffer_class HerReplayBuffer needs goal observations "
+                             f"(--env-kwargs obs_mode=goal), got obs_mode {obs_mode!r}")
+        if (hp.get("replay_buffer_kwargs") or {}).get("copy_info_dict") is not True:
+            raise ValueError("hyperparameter replay_buffer_kwargs.copy_info_dict must be true with HerReplayBuffer: "
+                             "the goal environments compute the relabelled reward from each transition's info")
 
 
 def _schedule(name: str, value: Any) -> Any:
@@ -271,7 +339,9 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     import baselines
 
     algo, residual = parse_algo_spec(args.algo)
-    cls = algo_class(algo)
+    if args.backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {args.backend!r}")
+    cls = algo_class(algo, args.backend)
     spec = env_spec(args.env)  # the id, checked here once; its class and arguments by check_env_kwargs below
     if residual is not None:
         name = baselines.parse_spec(residual)[0]
@@ -293,6 +363,7 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
         raise ValueError(f"env_kwargs in {source} must be a mapping, got {file_env_kwargs!r}")
     env_kwargs = check_env_kwargs(args.env, merge_dicts(file_env_kwargs, args.env_kwargs or {}))
     _observation_defaults(env_kwargs.get("obs_mode", "features"), hp, args.hyperparams or {})
+    _her_defaults(algo, env_kwargs.get("obs_mode", "features"), hp)
     scale = hp.pop("residual_scale", DEFAULT_SCALE)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
         raise ValueError(f"hyperparameter residual_scale must be a positive number, got {scale!r}")
@@ -301,6 +372,9 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     if residual is None and (gate != "none" or penalty > 0.0):
         raise ValueError(f"hyperparameters residual_gate / residual_penalty apply to a residual algorithm "
                          f"'<algo>+<baseline>', got algo {args.algo!r}")
+    if gate != "none" and args.backend != "torch":
+        raise ValueError(f"hyperparameter residual_gate {gate!r} (its output layer starts at zero) needs the torch "
+                         f"backend, got backend {args.backend!r}")
     normalize = hp.pop("normalize", False)
     if normalize is True:
         normalize = {}
@@ -309,6 +383,9 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     elif not isinstance(normalize, Mapping):
         raise ValueError(f"normalize must be true, false or a dict of VecNormalize arguments, got {normalize!r}")
     policy = str(hp.pop("policy", "MlpPolicy"))
+    aliases = getattr(cls, "policy_aliases", {})
+    if aliases and policy not in aliases:
+        raise ValueError(f"policy {policy!r}: {algo} ({args.backend} backend) takes {', '.join(aliases)}")
     policy_kwargs = hp.pop("policy_kwargs", None) or {}
     if not isinstance(policy_kwargs, Mapping):
         raise ValueError(f"policy_kwargs must be a mapping, got {policy_kwargs!r}")
@@ -328,7 +405,9 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
             raise ValueError(f"normalize has no argument {', '.join(map(repr, bad))}; VecNormalize takes "
                              f"{', '.join(norm_allowed)}")
     if "activation_fn" in policy_kwargs:
-        _activation(policy_kwargs["activation_fn"])
+        _activation(policy_kwargs["activation_fn"], args.backend)
+    if "replay_buffer_class" in hp:
+        _replay_buffer_class(hp["replay_buffer_class"])
     for key in ("learning_rate", "clip_range"):
         if key in hp:
             _schedule(key, hp[key])
@@ -337,7 +416,8 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     return TrainConfig(env=spec.id, algo=algo, n_timesteps=n_timesteps, n_envs=n_envs, seed=int(args.seed),
                        env_kwargs=dict(env_kwargs), normalize=None if normalize is None else dict(normalize),
                        policy=policy, policy_kwargs=dict(policy_kwargs), algo_kwargs=dict(hp), source=source,
-                       residual=residual, residual_scale=None if residual is None else float(scale),
+                       backend=args.backend, residual=residual,
+                       residual_scale=None if residual is None else float(scale),
                        residual_gate=None if gate == "none" else gate, residual_penalty=penalty or None)
 
 
@@ -348,9 +428,11 @@ def _algo_kwargs(config: TrainConfig, n_actions: int) -> dict[str, Any]:
             kwargs[key] = _schedule(key, kwargs[key])
     if "action_noise" in kwargs:
         kwargs["action_noise"] = _action_noise(kwargs["action_noise"], n_actions)
+    if "replay_buffer_class" in kwargs:
+        kwargs["replay_buffer_class"] = _replay_buffer_class(kwargs["replay_buffer_class"])
     policy_kwargs = dict(config.policy_kwargs)
     if "activation_fn" in policy_kwargs:
-        policy_kwargs["activation_fn"] = _activation(policy_kwargs["activation_fn"])
+        policy_kwargs["activation_fn"] = _activation(policy_kwargs["activation_fn"], config.backend)
     kwargs["policy_kwargs"] = policy_kwargs
     return kwargs
 
@@ -637,6 +719,9 @@ def plan_run(args: TrainArgs, command: str | None = None, check_folder: bool = T
     ckpt: Path | None = None
     if args.resume is not None:
         ckpt, run_dir = find_resume_checkpoint(args)
+        if model_backend(ckpt) != config.backend:
+            raise ValueError(f"resume: checkpoint {str(ckpt)!r} was saved by the {model_backend(ckpt)} backend; "
+                             f"resume it with --backend {model_backend(ckpt)}, got backend {config.backend!r}")
     else:
         run_dir = _new_run_dir(args)
     if check_folder:
@@ -656,7 +741,7 @@ def _build(plan: RunPlan) -> tuple[Any, Any]:
     from stable_baselines3.common.vec_env import VecNormalize
 
     args, config, ckpt = plan.args, plan.config, plan.checkpoint
-    algo_cls = algo_class(config.algo)
+    algo_cls = algo_class(config.algo, config.backend)
     torch.set_num_threads(int(args.torch_threads))
     set_random_seed(config.seed)
     venv = _make_venv(config, args.vec_env, robot=_robot(config))
@@ -752,8 +837,8 @@ def evaluate_run(plan: RunPlan, model: Any, model_path: Path, extra_specs: Seque
     model_label = config.model_label
     specs = [f"{model_label}:{model_path}", *specs_b]
     labels = [f"{model_label}:model.zip", *([None] * len(specs_b))]
-    training = {"algo": config.algo_spec, "timesteps": int(model.num_timesteps), "n_envs": config.n_envs,
-                "seed": config.seed, "run": str(plan.run_dir)}
+    training = {"algo": config.algo_spec, "backend": config.backend, "timesteps": int(model.num_timesteps),
+                "n_envs": config.n_envs, "seed": config.seed, "run": str(plan.run_dir)}
     if config.residual is not None:
         training["residual_scale"] = config.residual_scale
         if config.residual_gate is not None:

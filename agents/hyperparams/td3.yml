@@ -1,18 +1,63 @@
-# TD3 hyperparameters, keyed by environment id (see ppo.yml for the special keys).
+# TD3 hyperparameters (Fujimoto et al., 2018), keyed by environment id (see ppo.yml for the special keys).
+# Read by both backends (stable-baselines3 and sbx): only the arguments both take appear here.
 # action_noise: {type: normal | ornstein-uhlenbeck, std: <float>} (std in action units, actions in [-1, 1]).
+# On goal observations the replay buffer is HerReplayBuffer (agents.train.HER_DEFAULTS) unless replay_buffer_class
+# is given.
+#
+# Networks and batch: 64 x 64 and 128, not stable-baselines3's 400 x 300 and 256. Measured on IBVSReach-v0 (as in
+# sac.yml, 2026-12-24 14:25 UTC): 27 (400 x 300, batch 256) -> 377 steps/s (64 x 64, batch 128) with torch,
+# 130 -> 766 with jax.
 default:
-  n_timesteps: 100000
+  n_timesteps: 50000
   n_envs: 1
   normalize: false
   policy: MlpPolicy
   learning_rate: 1.0e-3
   buffer_size: 300000
   learning_starts: 1000
-  batch_size: 256
+  batch_size: 128
   tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 1
+  policy_delay: 2
   action_noise: {type: normal, std: 0.1}
   policy_kwargs:
-    net_arch: [400, 300]
+    net_arch: [64, 64]
+
+# One entry per environment (the key of vsenvs.registry: the v0 id; IBVSTrack and the -v1 ids read their v0 entry).
+# Only the budgets differ so far, nothing is tuned per environment: 50,000 steps take 2 (TD3) to 14 (CrossQ) minutes
+# of one core at the torch rates measured in these files (about half with jax); 10,000 for the two environments that
+# render an image every step (DenseDepth, PhotometricServo). They make a run usable, not a learner at its best.
+vsenvs/PointDepth-v0:
+  n_timesteps: 50000
+
+vsenvs/SphereRadius-v0:
+  n_timesteps: 50000
+
+vsenvs/CylinderRadius-v0:
+  n_timesteps: 50000
+
+vsenvs/PlaneStructure-v0:
+  n_timesteps: 50000
+
+vsenvs/IBVSReach-v0:
+  n_timesteps: 50000
+
+vsenvs/ActiveIBVS-v0:
+  n_timesteps: 50000
+
+vsenvs/VisualInertialCalib-v0:
+  n_timesteps: 50000
+
+vsenvs/MobileServo-v0:
+  n_timesteps: 50000
+
+vsenvs/ActiveSLAM-v0:
+  n_timesteps: 50000
+
+vsenvs/DenseDepth-v0:
+  n_timesteps: 10000
+
+vsenvs/PhotometricServo-v0:
+  n_timesteps: 10000
