@@ -35,6 +35,12 @@ Training throughput: for each of ``train_envs`` (the free camera) and each of ``
 ``DummyVecEnv`` and over the batched env (``train.py --vec-env batched``: ``to_sb3(make_vec(...))``), measured side by
 side: ``train_steps`` environment steps of ``learn`` per round (rounded up to whole rollouts), learner included
 (env-steps per second); the ratio batched / DummyVecEnv is reported per number of copies.
+
+Learner throughput: for each of ``learner_envs`` (the free camera), each of ``learner_algos`` in each of ``backends``
+(torch: stable-baselines3 / sb3-contrib; jax: sbx), built as ``train.py --algo <algo> --backend <backend>`` builds it
+(the hyperparameter file's entry for the id, one torch thread), measured side by side in each round: after a warm-up
+past ``learning_starts`` (and, for jax, the compilation), ``learner_steps`` environment steps of ``learn`` per row
+and round (PPO: whole rollouts), learner included; the ratio jax / torch is reported per algorithm.
 """
 
 from __future__ import annotations
@@ -54,6 +60,7 @@ import gymnasium as gym
 import numpy as np
 
 import vsenvs
+from agents.policies import ALGOS, BACKENDS
 from vsenvs._checks import check_int
 from vsenvs.envs.base import OBS_MODES
 from vsenvs.registry import ALL_ROBOTS, env_spec, ids_of_version
@@ -94,6 +101,15 @@ class SpeedConfig:
     """copies of the training-throughput rows"""
     train_steps: int = 16384
     """environment steps of PPO ``learn`` per training row and round (whole rollouts)"""
+    learner_envs: tuple[str, ...] = ("vsenvs/IBVSReach-v0",)
+    """environments (robot=free) of the learner rows: each algorithm of learner_algos with each backend"""
+    learner_algos: tuple[str, ...] = ALGOS
+    """algorithms of the learner rows (train.py --algo)"""
+    backends: tuple[str, ...] = tuple(b for b in BACKENDS if b == "torch" or importlib.util.find_spec("sbx"))
+    """learning backends of the learner rows (train.py --backend; default: those installed; jax needs the extra
+    vsenvs[jax])"""
+    learner_steps: int = 500
+    """environment steps of ``learn`` per learner row and round, after the warm-up (PPO: whole rollouts)"""
     photometric_sizes: tuple[str, ...] = ("84x84", "160x120")
     """feature image sizes (WxH) of the PhotometricServo rows: its features step on the free camera at that
     ``feature_size``, and one step of the ``photometric-vs`` law (L at the desired image) on its images"""
@@ -181,6 +197,41 @@ def _train_runner(env_id: str, vec_env: str, n_envs: int, steps: int, seed: int)
             venv = VecNormalize(venv, **config.normalize)
         model = algo_class(config.algo)(config.policy, venv, seed=seed, device="cpu",
                                         **_algo_kwargs(config, 6))
+    finally:
+        torch.set_num_threads(threads)
+
+    def run() -> dict[str, float]:
+        torch.set_num_threads(1)
+        try:
+            before, t0 = model.num_timesteps, time.perf_counter()
+            model.learn(steps, reset_num_timesteps=False)
+            return {"rate": (model.num_timesteps - before) / (time.perf_counter() - t0)}
+        finally:
+            torch.set_num_threads(threads)
+
+    return run
+
+
+def _learner_runner(env_id: str, algo: str, backend: str, steps: int, seed: int) -> Callable[[], dict[str, float]]:
+    """``algo`` in ``backend`` as ``train.py`` builds it (robot=free, DummyVecEnv), warmed up past its
+    ``learning_starts`` (and the jax compilation), ``steps`` env steps of ``learn`` per call."""
+    import torch
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.train import TrainArgs, _algo_kwargs, _make_venv, algo_class, resolve_config
+
+    config = resolve_config(TrainArgs(env=env_id, algo=algo, backend=backend, seed=seed,
+                                      env_kwargs={"robot": "free"}))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # train.py's default --torch-threads
+    try:
+        venv = _make_venv(config, "dummy")
+        if config.normalize is not None:
+            venv = VecNormalize(venv, **config.normalize)
+        model = algo_class(config.algo, config.backend)(config.policy, venv, seed=seed, device="cpu",
+                                                        **_algo_kwargs(config, 6))
+        # warm-up: past learning_starts, then a few updates (the jax backend compiles its update here)
+        model.learn(int(config.algo_kwargs.get("learning_starts", 0)) + 16)
     finally:
         torch.set_num_threads(threads)
 
@@ -289,8 +340,14 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
         for value in values:
             if value not in known:
                 raise ValueError(f"{name} must be among {', '.join(known)}; got {value!r}")
-    for name in ("steps", "repeats", "num_envs", "train_steps"):
+    for name in ("steps", "repeats", "num_envs", "train_steps", "learner_steps"):
         check_int(name, getattr(config, name), minimum=1)
+    for name, values, known in (("learner_envs", config.learner_envs, vsenvs.ENV_IDS),
+                                ("learner_algos", config.learner_algos, ALGOS),
+                                ("backends", config.backends, BACKENDS)):
+        for value in values:
+            if value not in known:
+                raise ValueError(f"{name} must be among {', '.join(known)}; got {value!r}")
     for value in config.train_envs:
         if value not in SUPPORTED_ENV_IDS:
             raise ValueError(f"train_envs must be among {', '.join(SUPPORTED_ENV_IDS)}; got {value!r}")
@@ -364,6 +421,12 @@ def run_speed(config: SpeedConfig, progress: Callable[[str], None] | None = None
                 key = f"{env_id} PPO train {name} num_envs={n} robot=free"
                 runners[key] = _train_runner(env_id, vec_env, n, config.train_steps, config.seed)
                 meta[key] = {"kind": "train", "env_id": env_id, "vec_env": vec_env, "num_envs": n}
+    for env_id in config.learner_envs:
+        for algo in config.learner_algos:
+            for backend in config.backends:
+                key = f"{env_id} {algo.upper()} train backend={backend} robot=free"
+                runners[key] = _learner_runner(env_id, algo, backend, config.learner_steps, config.seed)
+                meta[key] = {"kind": "learner", "env_id": env_id, "algo": algo, "backend": backend}
     rounds: dict[str, list[dict[str, float]]] = {k: [] for k in runners}
     for r in range(config.repeats):
         for key, run in runners.items():
@@ -435,6 +498,12 @@ def _ratios(results: dict[str, dict[str, Any]]) -> dict[str, float]:
             dummy = key.replace(" batched ", " DummyVecEnv ")
             if dummy in results:
                 out[f"{key} / DummyVecEnv"] = _round_ratio(row["rates"], results[dummy]["rates"])
+    for key, row in results.items():
+        if row["kind"] == "learner" and row["backend"] == "jax":
+            torch_key = key.replace(" backend=jax ", " backend=torch ")
+            if torch_key in results:
+                out[f"{key.replace(' backend=jax', '')}: jax / torch"] = _round_ratio(row["rates"],
+                                                                                     results[torch_key]["rates"])
     return out
 
 

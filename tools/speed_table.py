@@ -67,6 +67,15 @@ def tables(report: dict) -> str:
             ratio = ratios.get(f"{key} / DummyVecEnv")
             lines.append(f"| `{row['env_id']}` | {row['num_envs']} | {_rate(results, dummy)} | {row['median']:,.0f} "
                          f"| {'-' if ratio is None else f'{ratio:.2f}'} |")
+    learners = [(k, row) for k, row in results.items() if row["kind"] == "learner" and row["backend"] == "torch"]
+    if learners:
+        lines += ["", "| learner training, robot=free | algorithm | torch, env-steps/s | jax, env-steps/s "
+                  "| jax / torch (same rounds) |", "|---|---|---:|---:|---:|"]
+        for key, row in learners:
+            jax = key.replace(" backend=torch ", " backend=jax ")
+            ratio = ratios.get(f"{key.replace(' backend=torch', '')}: jax / torch")
+            lines.append(f"| `{row['env_id']}` | {row['algo']} | {row['median']:,.0f} | {_rate(results, jax)} "
+                         f"| {'-' if ratio is None else f'{ratio:.2f}'} |")
     return "\n".join(lines)
 
 

@@ -15,7 +15,8 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     out = tmp_path / "speed.json"
     assert cli_main(["speed", "--env-ids", "vsenvs/PointDepth-v0", "--robots", "free", "--obs-modes", "features",
                      "rgb", "--steps", "20", "--repeats", "2", "--num-envs", "4", "--train-num-envs", "2",
-                     "--train-steps", "64", "--json", str(out)]) == 0
+                     "--train-steps", "64", "--learner-algos", "td3", "--backends", "torch", "--learner-steps", "32",
+                     "--json", str(out)]) == 0
     report = json.loads(out.read_text())
     results = report["results"]
     env_rgb = results["vsenvs/PointDepth-v0 robot=free obs_mode=rgb"]
@@ -57,6 +58,36 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
             in readme)
 
 
+@pytest.mark.slow
+def test_speed_measures_each_learner_with_both_backends_side_by_side(tmp_path):
+    """The learner rows: torch and jax for each algorithm in the same rounds, the ratio per algorithm the median of
+    the ratios within a round, and the table of docs/speed.md from the JSON."""
+    import importlib.util
+    from pathlib import Path
+
+    out = tmp_path / "speed.json"
+    assert cli_main(["speed", "--env-ids", "vsenvs/PointDepth-v0", "--robots", "free", "--obs-modes", "features",
+                     "--renderers", "pybullet", "--steps", "10", "--repeats", "2", "--num-envs", "2",
+                     "--train-num-envs", "2", "--train-steps", "64", "--learner-algos", "ppo", "sac",
+                     "--backends", "torch", "jax", "--learner-steps", "32", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    results, ratios = report["results"], report["ratios"]
+    for algo in ("PPO", "SAC"):
+        torch_row = results[f"vsenvs/IBVSReach-v0 {algo} train backend=torch robot=free"]
+        jax_row = results[f"vsenvs/IBVSReach-v0 {algo} train backend=jax robot=free"]
+        assert len(torch_row["rates"]) == len(jax_row["rates"]) == 2 and torch_row["backend"] == "torch"
+        assert ratios[f"vsenvs/IBVSReach-v0 {algo} train robot=free: jax / torch"] == pytest.approx(
+            np.median(np.array(jax_row["rates"]) / np.array(torch_row["rates"])))
+    spec = importlib.util.spec_from_file_location("speed_table", Path(__file__).parents[2] / "tools/speed_table.py")
+    speed_table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(speed_table)
+    row = results["vsenvs/IBVSReach-v0 SAC train backend=torch robot=free"]
+    jax_row = results["vsenvs/IBVSReach-v0 SAC train backend=jax robot=free"]
+    ratio = ratios["vsenvs/IBVSReach-v0 SAC train robot=free: jax / torch"]
+    assert (f"| `vsenvs/IBVSReach-v0` | sac | {row['median']:,.0f} | {jax_row['median']:,.0f} | {ratio:.2f} |"
+            in speed_table.tables(report))
+
+
 @pytest.mark.parametrize(("args", "match"), [
     (["--env-ids", "vsenvs/Nope-v0"], "env_ids must be among vsenvs/PointDepth-v0"),
     (["--robots", "ur5"], "robots must be among panda, free"),
@@ -64,6 +95,9 @@ def test_speed_writes_rates_medians_and_ratios(tmp_path, capsys):
     (["--steps", "0"], "steps must be an integer >= 1, got 0"),
     (["--train-envs", "vsenvs/PointDepth-v1"], "train_envs must be among vsenvs/PointDepth-v0"),
     (["--train-num-envs", "0"], "train_num_envs must be an integer >= 1, got 0"),
+    (["--learner-algos", "ddpg"], "learner_algos must be among ppo, sac, td3, tqc, crossq; got 'ddpg'"),
+    (["--backends", "tensorflow"], "backends must be among torch, jax; got 'tensorflow'"),
+    (["--learner-steps", "0"], "learner_steps must be an integer >= 1, got 0"),
 ])
 def test_speed_rejects_bad_arguments_before_measuring(tmp_path, capsys, args, match):
     with pytest.raises(SystemExit) as exc:
