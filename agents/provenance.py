@@ -12,9 +12,9 @@ of distinct names; empty where there is no ``/proc/cpuinfo``), ``flags_sha256`` 
 SHA-256 of the sorted flags joined by single spaces: a short key to compare machines), ``machine``
 (:func:`platform.machine`), ``source`` (where model and flags were read).
 
-``versions``: ``python``, ``vsenvs`` and, for each of numpy, numba, gymnasium, stable_baselines3, torch, pybullet, jax
-and sbx that is installed (importable), the version its distribution declares (``importlib.metadata``; the same
-string as the module's ``__version__``; pybullet has none), without importing it.
+``versions``: ``python``, ``vsenvs`` and, for each of numpy, numba, gymnasium, stable_baselines3, sb3_contrib, torch,
+pybullet, jax and sbx that is installed (importable), the version its distribution declares (``importlib.metadata``;
+the same string as the module's ``__version__``; pybullet has none), without importing it.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ __all__ = ["cpu_info", "versions", "provenance", "LIBRARIES"]
 
 #: The libraries whose versions a result records: module name -> distribution name.
 LIBRARIES = {"numpy": "numpy", "numba": "numba", "gymnasium": "gymnasium", "stable_baselines3": "stable-baselines3",
-             "torch": "torch", "pybullet": "pybullet", "jax": "jax", "sbx": "sbx-rl"}
+             "sb3_contrib": "sb3-contrib", "torch": "torch", "pybullet": "pybullet", "jax": "jax", "sbx": "sbx-rl"}
 
 _CPUINFO = Path("/proc/cpuinfo")
 
