@@ -43,7 +43,6 @@ import yaml
 from agents.config import add_dataclass_arguments, dataclass_from_namespace, load_hyperparams, merge_dicts
 from agents.envs import check_env_kwargs, env_slug
 from agents.policies import (
-    BACKENDS,
     OFF_POLICY_ALGOS,
     algo_class,
     load_model,
@@ -339,9 +338,7 @@ def resolve_config(args: TrainArgs) -> TrainConfig:
     import baselines
 
     algo, residual = parse_algo_spec(args.algo)
-    if args.backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {args.backend!r}")
-    cls = algo_class(algo, args.backend)
+    cls = algo_class(algo, args.backend)  # checks the algorithm and the backend (and that its library is installed)
     spec = env_spec(args.env)  # the id, checked here once; its class and arguments by check_env_kwargs below
     if residual is not None:
         name = baselines.parse_spec(residual)[0]
