@@ -7,7 +7,7 @@
 # Networks and batch: 64 x 64 and 128, not the paper's and sb3-contrib's 256 x 256 actor, 1024 x 1024 critics and
 # batch 256 (CrossQ evaluates each batch and its next states in one pass, so its critic costs twice SAC's). Measured
 # on IBVSReach-v0 (as in sac.yml, 2026-12-24 14:25-14:38 UTC): 4 (the library defaults) -> 60 steps/s (64 x 64,
-# batch 128) with torch, 8 -> 120 with jax; a second session, with a 256 x 256 critic: 20 (torch) and 56-61 (jax)
+# batch 128) with torch, 8 -> 120 with jax; a second measurement, with a 256 x 256 critic: 20 (torch) and 56-61 (jax)
 # against 27-40 and 57-74 for 64 x 64 critics. policy_delay 3 as both libraries.
 default:
   n_timesteps: 50000
