@@ -178,7 +178,10 @@ def test_registration_follows_the_registry_and_other_modes_still_work() -> None:
     assert not gym.spec("vsenvs/PointDepth-v1").vector_entry_point
     for env_id in ("vsenvs/PointDepth-v0", "vsenvs/PointDepth-v1"):
         sync = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync", robot="free")
-        asyn = gym.make_vec(env_id, num_envs=2, vectorization_mode="async", robot="free")
+        # spawned workers: a forked one may deadlock when the test process holds JAX's threads (the jax backend's
+        # tests run earlier in the same process)
+        asyn = gym.make_vec(env_id, num_envs=2, vectorization_mode="async", vector_kwargs={"context": "spawn"},
+                            robot="free")
         assert isinstance(sync, gym.vector.SyncVectorEnv) and isinstance(asyn, gym.vector.AsyncVectorEnv)
         try:
             assert _assert_steps_equal(sync, asyn, 2, 5) == 0
