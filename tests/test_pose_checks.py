@@ -51,6 +51,22 @@ def test_check_pose_tolerance_is_the_documented_one():
         g.check_pose("M", row)
 
 
+@pytest.mark.parametrize("kind", sorted(BAD))
+def test_check_pose_fast_path_refuses_what_the_checks_refuse(kind):
+    # a float64 (4, 4) array takes the compiled fast path first: every bad pose must still raise, with the
+    # message of the full checks; a good one comes back as the very array given (what as_array returns)
+    M = BAD[kind]
+    with pytest.raises(ValueError, match="M"):
+        g.check_pose("M", M)
+    good = _pose()
+    assert g.check_pose("M", good) is good
+    assert np.array_equal(g.check_pose("M", good.tolist()), good)
+    inf = good.copy()
+    inf[1, 3] = np.inf
+    with pytest.raises(ValueError, match="finite"):
+        g.check_pose("M", inf)
+
+
 @pytest.fixture(scope="module")
 def sim():
     s = Simulation()

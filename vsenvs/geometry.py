@@ -16,6 +16,8 @@ non-finite entry, or a matrix that is not a rotation, then calls the one compile
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -111,6 +113,19 @@ def check_rotation(name: str, R: object) -> np.ndarray:
     return R
 
 
+@njit(cache=True)
+def _is_rigid(M: np.ndarray) -> bool:
+    """Whether a (4, 4) float64 array passes every test of :func:`check_pose` (finite entries, rotation defect and
+    last row within 1e-6), in one compiled call: the fast path of an array that is already a sound pose."""
+    for i in range(4):
+        for j in range(4):
+            if not math.isfinite(M[i, j]):
+                return False
+    if _rotation_defect(M) > _ROT_TOL:
+        return False
+    return max(abs(M[3, 0]), abs(M[3, 1]), abs(M[3, 2]), abs(M[3, 3] - 1.0)) <= _ROT_TOL
+
+
 def check_pose(name: str, M: object) -> np.ndarray:
     """Return ``M`` as a (4, 4) finite array after checking it is a rigid transform ``[[R, t], [0, 1]]``.
 
@@ -122,6 +137,8 @@ def check_pose(name: str, M: object) -> np.ndarray:
         ValueError: naming the argument, on a wrong shape, a non-finite entry, a non-rigid rotation part or a wrong
             last row.
     """
+    if type(M) is np.ndarray and M.dtype == np.float64 and M.shape == (4, 4) and _is_rigid(M):
+        return M  # what as_array returns for it (the array itself), checked in one compiled call
     M = as_array(name, M, (4, 4))
     if _rotation_defect(M) > _ROT_TOL:
         check_rotation(f"{name}[:3, :3]", M[:3, :3])  # raises with the rotation's name
