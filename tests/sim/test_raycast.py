@@ -222,3 +222,18 @@ def test_bad_renderer_and_unlit_only():
         sim.add_sphere("s", [0.0, 0.0, -0.5], 0.05)
         rgb, Z = sim.render(CAM, np.eye(4), depth=True)
         assert np.all(rgb == 255) and np.all(Z == sim.render_far)
+
+
+def test_luminance_kernel_equals_the_float64_expression_bit_for_bit():
+    from vsenvs.sim.raycast import luminance
+    from vsenvs.sim.simulation import LUMA_WEIGHTS
+
+    rng = np.random.default_rng(7)
+    for shape in [(120, 160, 3), (84, 84, 3), (1, 1, 3)]:
+        rgb = rng.integers(0, 256, shape, dtype=np.uint8)
+        c = rgb.astype(np.float64)
+        g = c[..., 1]
+        expected = g + LUMA_WEIGHTS[0] * (c[..., 0] - g) + LUMA_WEIGHTS[2] * (c[..., 2] - g)
+        assert np.array_equal(luminance(rgb, LUMA_WEIGHTS), expected)
+        grey = np.repeat(rgb[..., :1], 3, axis=2)
+        assert np.array_equal(luminance(grey, LUMA_WEIGHTS), grey[..., 0].astype(np.float64))  # exact grey

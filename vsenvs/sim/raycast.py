@@ -30,7 +30,7 @@ from numba import njit
 from vsenvs.sim.targets import CylinderTarget, PlaneTarget, PointsTarget, SphereTarget, Target
 from vsenvs.sim.textures import TexturedBoxTarget, TexturedPlaneTarget, TexturedRect
 
-__all__ = ["PackedScene", "pack_scene", "concat_scenes", "render_scenes", "flat_colour", "EMPTY_SCENE",
+__all__ = ["PackedScene", "pack_scene", "concat_scenes", "render_scenes", "flat_colour", "luminance", "EMPTY_SCENE",
            "SPHERE", "CYLINDER", "BOX", "RECT", "POLYGON"]
 
 SPHERE, CYLINDER, BOX, RECT, POLYGON = 0, 1, 2, 3, 4
@@ -161,6 +161,13 @@ class _Builder:
                 D[:3, 3] = c
                 self.add(CYLINDER, D, (t.point_radius, hd, 0.0), math.hypot(t.point_radius, hd), c, col)
 
+    def _texels(self) -> np.ndarray:
+        """Every texture's texels, concatenated; one texture is read in place (like the target record that holds
+        it): a reset that redraws a scene of one large texture (PhotometricServo's 12 megatexels) copies nothing."""
+        if len(self.texels) == 1:
+            return self.texels[0]
+        return np.concatenate(self.texels) if self.texels else np.zeros(0, np.uint8)
+
     def packed(self) -> PackedScene:
         P = len(self.kind)
         return PackedScene(
@@ -170,7 +177,7 @@ class _Builder:
             np.array(self.bound, dtype=np.float64).reshape(P, 4),
             np.array(self.colour, dtype=np.uint8).reshape(P, 3),
             np.array(self.texture, dtype=np.int64).reshape(P, 3),
-            np.concatenate(self.texels) if self.texels else np.zeros(0, np.uint8),
+            self._texels(),
             np.concatenate(self.poly).reshape(-1, 2) if self.poly else np.zeros((0, 2)),
             np.array([0, P], dtype=np.int64),
         )
@@ -429,3 +436,22 @@ def render_scenes(scene: PackedScene, wMc: np.ndarray, fx: float, fy: float, cx:
             scene.start, np.ascontiguousarray(wMc, dtype=np.float64).reshape(S, 4, 4), float(fx), float(fy),
             float(cx), float(cy), float(near), float(far), rgb, Z)
     return rgb, (Z if depth else None)
+
+
+@njit(cache=True)
+def _luminance(rgb: np.ndarray, w_r: float, w_b: float, out: np.ndarray) -> None:
+    H, W = out.shape
+    for i in range(H):
+        for j in range(W):
+            g = float(rgb[i, j, 1])
+            # the operations of numpy's ``g + w_r (r - g) + w_b (b - g)`` on float64, in the same order
+            out[i, j] = g + w_r * (float(rgb[i, j, 0]) - g) + w_b * (float(rgb[i, j, 2]) - g)
+
+
+def luminance(rgb: np.ndarray, weights: Sequence[float]) -> np.ndarray:
+    """(H, W) float64 luminance ``G + w_R (R - G) + w_B (B - G)`` of an (H, W, 3) uint8 image, with ``weights`` =
+    (w_R, w_G, w_B) summing to 1 (so exact, G, where R = G = B), in one compiled pass: the same operations, in the
+    same order, as that expression on float64 arrays (hence the same bits), without its five temporary images."""
+    out = np.empty(rgb.shape[:2])
+    _luminance(np.ascontiguousarray(rgb), float(weights[0]), float(weights[2]), out)
+    return out

@@ -35,7 +35,7 @@ from vsenvs._checks import as_array, check_choice, check_nonnegative, check_posi
 from vsenvs.camera import PinholeCamera, _gl_view
 from vsenvs.geometry import check_pose
 from vsenvs.sim.meshes import cylinder_mesh, cylinder_segments, sphere_mesh
-from vsenvs.sim.raycast import PackedScene, concat_scenes, pack_scene, render_scenes
+from vsenvs.sim.raycast import PackedScene, concat_scenes, luminance, pack_scene, render_scenes
 from vsenvs.sim.targets import (
     CylinderTarget,
     PlaneTarget,
@@ -872,7 +872,7 @@ class Simulation:
         """
         wMc = self._check_render(camera, wMc)
         if self.renderer == "raycast":
-            rgb, Z = self._raycast(camera, wMc)
+            rgb, Z = self._raycast(camera, wMc, depth)
             return (rgb, Z) if depth else rgb
         self._flush()
         rgb, d, _ = self._raw_render(self._render, camera, wMc, self.ambient, self.diffuse, segmentation=False)
@@ -896,10 +896,12 @@ class Simulation:
             self._packed = pack_scene(list(self._targets.values()))
         return self._packed
 
-    def _raycast(self, camera: PinholeCamera, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _raycast(self, camera: PinholeCamera, wMc: np.ndarray,
+                 depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(rgb (H, W, 3), Z (H, W) or None)`` of the ray caster for one checked pose (Z only when ``depth``)."""
         rgb, Z = render_scenes(self.packed_scene(), wMc[None], camera.fx, camera.fy, camera.cx, camera.cy,
-                               camera.width, camera.height, self.render_near, self.render_far)
-        return rgb[0], Z[0]
+                               camera.width, camera.height, self.render_near, self.render_far, depth=depth)
+        return rgb[0], (Z[0] if depth else None)
 
     def render_luminance(self, camera: PinholeCamera, wMc: np.ndarray,
                          depth: bool = True) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
@@ -928,13 +930,11 @@ class Simulation:
         """
         wMc = self._check_render(camera, wMc)
         if self.renderer == "raycast":
-            rgb, Z = self._raycast(camera, wMc)
+            rgb, Z = self._raycast(camera, wMc, depth)
         else:
             self._flush()
             rgb, d, _ = self._raw_render(self._render, camera, wMc, 1.0, 0.0, segmentation=False)
-        c = rgb.astype(np.float64)
-        g = c[..., 1]
-        I = g + LUMA_WEIGHTS[0] * (c[..., 0] - g) + LUMA_WEIGHTS[2] * (c[..., 2] - g)  # exact when R = G = B
+        I = luminance(rgb, LUMA_WEIGHTS)  # G + w_R (R - G) + w_B (B - G): exact when R = G = B
         if not depth:
             return I
         return I, (Z if self.renderer == "raycast" else self._metric_depth(camera, d))
