@@ -10,7 +10,7 @@ import numpy as np
 from vsenvs._checks import as_array, check_action, check_positive
 from vsenvs.envs import observers
 from vsenvs.envs.base import Measurement, VisualServoEnv
-from vsenvs.envs.measure import detect_markers, measure_world_points
+from vsenvs.envs.measure import _measure_world_points, detect_markers, measure_world_points
 from vsenvs.estimators.point_kernels import points_sigma_min
 from vsenvs.registry import MOBILE_ROBOTS
 from vsenvs.sim import look_at
@@ -268,7 +268,7 @@ class MobileServoEnv(VisualServoEnv):
 
     def _spawn(self, options: dict[str, Any]) -> None:
         t = self._target
-        self._wP = np.ascontiguousarray(self._marker_world())
+        self._wP = np.ascontiguousarray(self._marker_world(), dtype=np.float64)
         post_length = self.marker_height - self.marker_radius
         self.sim.add_cylinder("post", np.array([t[0], t[1], 0.5 * post_length]), np.array([0.0, 0.0, 1.0]),
                               self.post_radius, post_length, rgba=POST_RGBA, exact=False)
@@ -277,7 +277,8 @@ class MobileServoEnv(VisualServoEnv):
 
     def _measure(self) -> Measurement:
         wMc = self.robot.camera_pose()
-        self._cP, xy, uv, visible, centroid = measure_world_points(self.camera, self._wP, wMc, self.pixel_noise,
+        # the env's own points (float64, C-contiguous) and its robot's pose: the unchecked projection
+        self._cP, xy, uv, visible, centroid = _measure_world_points(self.camera, self._wP, wMc, self.pixel_noise,
                                                                    self.np_random, self.border_margin)
         if self.measurement == "image" and visible:
             rgb = self.sim.render(self.camera, wMc)
@@ -290,7 +291,8 @@ class MobileServoEnv(VisualServoEnv):
     # -------------------------------------------------------------- actions: (v, w) of the base
     def _action_and_twist(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The checked action clipped to [-1, 1]^2 and the base command (v, w) (m/s, rad/s)."""
-        a = np.clip(check_action(action, 2, "the base's (v, w) in [-1, 1]", finite=True), -1.0, 1.0)
+        # np.clip's values (finite entries), without its dispatch overhead (3 us on a 2-vector)
+        a = np.minimum(np.maximum(check_action(action, 2, "the base's (v, w) in [-1, 1]", finite=True), -1.0), 1.0)
         return a, a * self._scale
 
     def action_to_base_velocity(self, action: np.ndarray) -> np.ndarray:
