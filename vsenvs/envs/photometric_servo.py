@@ -179,6 +179,7 @@ class PhotometricServoEnv(VisualServoEnv):
         self._image = np.zeros((fc.height, fc.width))
         self._desired_coarse = coarse_grid(self.desired_image)
         self._coverage_now = 0.0
+        self._cMo_now, self._pose_error_now = np.eye(4), (0.0, 0.0)  # set by each _measure
         self._inner = (slice(self.border, fc.height - self.border), slice(self.border, fc.width - self.border))
 
     # ------------------------------------------------------------------ spaces
@@ -283,6 +284,8 @@ class PhotometricServoEnv(VisualServoEnv):
         coverage = float(np.mean(Z[self._inner] < self.sim.render_far * 0.999))
         self._coverage_now = coverage
         cMo = self.cMo()
+        # the pose and its error at this measurement: the success test, the reward and the info of the step read them
+        self._cMo_now, self._pose_error_now = cMo, pose_error(cMo, self.cdMo)
         if cMo[2, 3] > 0.0:
             centroid = cMo[:2, 3] / cMo[2, 3]
             pixels = fc.normalized_to_pixel(centroid)[None, :]
@@ -308,12 +311,12 @@ class PhotometricServoEnv(VisualServoEnv):
         return float(np.mean(np.abs(err)) / 255.0), self._desired_coarse.reshape(-1)
 
     def _success_now(self, estimation_error: float, task_error: float) -> bool:
-        t, r = pose_error(self.cMo(), self.cdMo)
+        t, r = self._pose_error_now
         return t < self.success_translation and r < self.success_rotation_deg
 
     def _reward_terms(self, est_err: float, task_err: float, action: np.ndarray, visible: bool) -> dict[str, float]:
         w = self.reward_weights
-        t, r = pose_error(self.cMo(), self.cdMo)
+        t, r = self._pose_error_now
         return {
             "task": -w["task"] * min(task_err, 1.0),
             "pose": -w["pose"] * min(t / 0.1 + r / 10.0, 4.0),
@@ -332,8 +335,8 @@ class PhotometricServoEnv(VisualServoEnv):
                                self._scaled_twist()])
 
     def _extra_info(self, meas: Measurement) -> dict[str, Any]:
-        cMo = self.cMo()
-        t, r = pose_error(cMo, self.cdMo)
+        cMo = self._cMo_now.copy()
+        t, r = self._pose_error_now
         return {"image": self._image.copy(), "desired_image": self.desired_image.copy(),
                 "cMo": cMo, "cdMo": self.cdMo.copy(), "pose_error": np.array([t, r]),
                 "depths": np.array([cMo[2, 3]]),
