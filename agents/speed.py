@@ -231,13 +231,17 @@ def _photometric_size(text: str) -> tuple[int, int]:
 
 
 def _photometric_law_runner(size: tuple[int, int], calls: int = 100) -> Callable[[], dict[str, float]]:
-    """One ``photometric-vs`` step (gradients of the current image, error, the LM solve) on the env's images."""
+    """One ``photometric-vs`` step within an episode (the current image's feature, the error, the LM solve; the
+    interaction matrix at the desired image was computed at the episode's first step) on the env's images."""
     from baselines import make_baseline
 
     env = gym.make("vsenvs/PhotometricServo-v0", robot="free", feature_size=size)
     _, info = env.reset(seed=0)
     policy = make_baseline("photometric-vs", env)
-    policy.predict(None, info=info)  # the desired image's matrix, once
+    action, _ = policy.predict(None, info=info)  # the desired image's matrix, once
+    # a step's info (time > 0): the law does not take each call for an episode's first (which recomputes L)
+    info = env.step(action)[4]
+    policy.predict(None, info=info)
 
     def run() -> dict[str, float]:
         durations = np.empty(calls)

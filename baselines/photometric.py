@@ -15,7 +15,7 @@ import numpy as np
 
 from baselines._base import BaselinePolicy, choice
 from vsenvs._checks import check_int, check_nonnegative, check_positive
-from vsenvs.features.luminance import GRADIENT_METHODS, LuminanceFeature
+from vsenvs.features.luminance import GRADIENT_METHODS, LuminanceFeature, feature_intensities
 
 __all__ = ["PhotometricVSPolicy", "INTERACTIONS"]
 
@@ -82,12 +82,13 @@ class PhotometricVSPolicy(BaselinePolicy):
             self._desired = self._feature(Id)
             self._L = self._desired.interaction(self.depth)
             self._H = self._L.T @ self._L
-        current = self._feature(I)
-        e = current.error(self._desired)
         if self.interaction == "current":
+            current = self._feature(I)
+            e = current.error(self._desired)
             L = current.interaction(self.depth)
             H = L.T @ L
-        else:
+        else:  # L at the desired image: of the current image only its intensities are needed (no gradients)
+            e = feature_intensities(I, self.camera, self.border, self.normalized) - self._desired.s
             L, H = self._L, self._H
         mu = self.mu if self._iteration < self.switch_iteration else self.mu_final
         self._iteration += 1

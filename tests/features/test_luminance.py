@@ -196,3 +196,50 @@ def test_bad_input():
     f = LuminanceFeature.from_image(I + np.arange(160.0), CAM_SMALL)
     with pytest.raises(ValueError, match="desired"):
         f.error(LuminanceFeature.from_image(I + np.arange(160.0), CAM_SMALL, border=12))
+
+
+def _visp_gradient_by_slices(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """ViSP's filter as whole-image numpy slices of the edge-padded image (the compiled filter's reference)."""
+    p = np.pad(a, 3, mode="edge")
+    H, W = a.shape
+    gu, gv = np.zeros((H, W)), np.zeros((H, W))
+    for k in (1, 2, 3):
+        c = VISP_DERIVATIVE[3 + k]
+        gu += c * (p[3:3 + H, 3 + k:3 + k + W] - p[3:3 + H, 3 - k:3 - k + W])
+        gv += c * (p[3 + k:3 + k + H, 3:3 + W] - p[3 - k:3 - k + H, 3:3 + W])
+    return gu, gv
+
+
+@pytest.mark.parametrize("shape", [(120, 160), (84, 84), (7, 9)])
+def test_compiled_visp_filter_equals_the_slice_expression_bit_for_bit(shape):
+    rng = np.random.default_rng(sum(shape))
+    for image in (rng.random(shape) * 255.0, np.round(rng.random(shape) * 255.0), np.zeros(shape)):
+        gu, gv = image_gradient(image)
+        ru, rv = _visp_gradient_by_slices(image)
+        assert np.array_equal(gu, ru) and np.array_equal(gv, rv)
+        assert np.array_equal(np.signbit(gu), np.signbit(ru))  # the zeros too
+
+
+@pytest.mark.parametrize("normalized", [False, True])
+def test_feature_intensities_are_the_features_values(normalized):
+    from vsenvs.features.luminance import feature_intensities
+
+    image = np.random.default_rng(3).random((CAM_SMALL.height, CAM_SMALL.width)) * 255.0
+    s = feature_intensities(image, CAM_SMALL, 5, normalized)
+    assert np.array_equal(s, LuminanceFeature.from_image(image, CAM_SMALL, 5, normalized).s)
+    with pytest.raises(ValueError, match="camera's shape"):
+        feature_intensities(image[:-1], CAM_SMALL, 5, normalized)
+
+
+@pytest.mark.parametrize("depth", ["scalar", "array"])
+def test_compiled_interaction_rows_equal_the_column_expressions_bit_for_bit(depth):
+    rng = np.random.default_rng(11)
+    n = 2000
+    Ix, Iy, x, y = (rng.normal(size=n) * 50.0 for _ in range(4))
+    Ix[0], x[1] = 0.0, 0.0
+    Z = 0.8 if depth == "scalar" else rng.random(n) + 0.5
+    iz = 1.0 / Z
+    expected = np.column_stack([Ix * iz, Iy * iz, -(x * Ix + y * Iy) * iz, -x * y * Ix - (1.0 + y * y) * Iy,
+                                (1.0 + x * x) * Ix + x * y * Iy, x * Iy - y * Ix])
+    L = luminance_interaction(Ix, Iy, x, y, Z)
+    assert np.array_equal(L, expected) and np.array_equal(np.signbit(L), np.signbit(expected))

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import check_choice, check_int
 from vsenvs.camera import PinholeCamera
@@ -45,6 +46,7 @@ __all__ = [
     "normalized_interaction",
     "normalize_intensities",
     "LuminanceFeature",
+    "feature_intensities",
     "pixel_grid",
     "derivative_gain",
 ]
@@ -79,6 +81,24 @@ def _check_image(name: str, I: object) -> np.ndarray:
     return a
 
 
+@njit(cache=True)
+def _visp_gradient(a: np.ndarray, c1: float, c2: float, c3: float, gu: np.ndarray, gv: np.ndarray) -> None:
+    """ViSP's filter along u and v (replicated borders) into gu, gv: at each pixel ``0 + c1 d1 + c2 d2 + c3 d3``
+    summed in that order, ``d_k = I(+k) - I(-k)`` (the sums of the whole-image expression it replaces, per pixel:
+    the same bits)."""
+    H, W = a.shape
+    for i in range(H):
+        for j in range(W):
+            su = 0.0
+            sv = 0.0
+            for k in range(1, 4):
+                c = c1 if k == 1 else (c2 if k == 2 else c3)
+                su += c * (a[i, min(j + k, W - 1)] - a[i, max(j - k, 0)])
+                sv += c * (a[min(i + k, H - 1), j] - a[max(i - k, 0), j])
+            gu[i, j] = su
+            gv[i, j] = sv
+
+
 def image_gradient(I: np.ndarray, method: str = "visp") -> tuple[np.ndarray, np.ndarray]:
     """Pixel gradients ``(dI/du, dI/dv)`` of a grey image, grey levels per pixel.
 
@@ -95,16 +115,11 @@ def image_gradient(I: np.ndarray, method: str = "visp") -> tuple[np.ndarray, np.
     method = check_choice("method", method, GRADIENT_METHODS)
     a = _check_image("I", I)
     if method == "visp":
-        # numpy slices rather than cv2.filter2D: OpenCV's thread pool made this 1000 times slower (0.1 s for a
+        # compiled rather than cv2.filter2D: OpenCV's thread pool made this 1000 times slower (0.1 s for a
         # 160 x 120 image) on a loaded 2-core machine
-        p = np.pad(a, 3, mode="edge")
-        H, W = a.shape
-        gu = np.zeros((H, W))
-        gv = np.zeros((H, W))
-        for k in (1, 2, 3):
-            c = VISP_DERIVATIVE[3 + k]
-            gu += c * (p[3:3 + H, 3 + k:3 + k + W] - p[3:3 + H, 3 - k:3 - k + W])
-            gv += c * (p[3 + k:3 + k + H, 3:3 + W] - p[3 - k:3 - k + H, 3:3 + W])
+        gu, gv = np.empty(a.shape), np.empty(a.shape)
+        _visp_gradient(np.ascontiguousarray(a), float(VISP_DERIVATIVE[4]), float(VISP_DERIVATIVE[5]),
+                       float(VISP_DERIVATIVE[6]), gu, gv)
         return gu, gv
     if method == "scharr":
         gu = cv2.Scharr(a, cv2.CV_64F, 1, 0, scale=1.0 / 32.0, borderType=cv2.BORDER_REPLICATE)
@@ -137,15 +152,29 @@ def luminance_interaction(Ix: np.ndarray, Iy: np.ndarray, x: np.ndarray, y: np.n
         raise ValueError(f"Z must be a scalar or have shape ({n},), got shape {Zarr.shape}")
     if not np.all(np.isfinite(Zarr)) or np.any(Zarr <= 0.0):
         raise ValueError("Z must be finite and > 0 (points in front of the camera)")
-    iz = 1.0 / Zarr.reshape(-1) if Zarr.ndim else 1.0 / float(Zarr)
+    iz = 1.0 / Zarr.reshape(-1) if Zarr.ndim else np.array([1.0 / float(Zarr)])
     L = np.empty((n, 6))
-    L[:, 0] = Ix * iz
-    L[:, 1] = Iy * iz
-    L[:, 2] = -(x * Ix + y * Iy) * iz
-    L[:, 3] = -x * y * Ix - (1.0 + y * y) * Iy
-    L[:, 4] = (1.0 + x * x) * Ix + x * y * Iy
-    L[:, 5] = x * Iy - y * Ix
+    _luminance_rows(np.ascontiguousarray(Ix), np.ascontiguousarray(Iy), np.ascontiguousarray(x),
+                    np.ascontiguousarray(y), np.ascontiguousarray(iz), L)
     return L
+
+
+@njit(cache=True)
+def _luminance_rows(Ix: np.ndarray, Iy: np.ndarray, x: np.ndarray, y: np.ndarray, iz: np.ndarray,
+                    L: np.ndarray) -> None:
+    """The rows of :func:`luminance_interaction` into L (N, 6), iz the inverse depths (N,) or one for all (1,): per
+    row the operations of the column expressions ``Ix iz``, ``Iy iz``, ``-(x Ix + y Iy) iz``, ``-x y Ix - (1 + y^2)
+    Iy``, ``(1 + x^2) Ix + x y Iy``, ``x Iy - y Ix`` in their order (the same bits as on whole columns)."""
+    one = iz.shape[0] == 1
+    for k in range(L.shape[0]):
+        z = iz[0] if one else iz[k]
+        ix, iy, xk, yk = Ix[k], Iy[k], x[k], y[k]
+        L[k, 0] = ix * z
+        L[k, 1] = iy * z
+        L[k, 2] = -(xk * ix + yk * iy) * z
+        L[k, 3] = -xk * yk * ix - (1.0 + yk * yk) * iy
+        L[k, 4] = (1.0 + xk * xk) * ix + xk * yk * iy
+        L[k, 5] = xk * iy - yk * ix
 
 
 def normalize_intensities(s: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -208,13 +237,11 @@ class LuminanceFeature:
         b = _check_border(border, camera)
         gu, gv = image_gradient(a, method)
         sl = (slice(b, camera.height - b), slice(b, camera.width - b))
-        s = a[sl].reshape(-1)
+        s, m, sd = _intensities(a, b, normalized)
         Ix = camera.fx * gu[sl].reshape(-1)
         Iy = camera.fy * gv[sl].reshape(-1)
         x, y = pixel_grid(camera, b)
-        m, sd = 0.0, 1.0
         if normalized:
-            s, m, sd = normalize_intensities(s)
             Ix, Iy = Ix / sd, Iy / sd
         return cls(camera, b, bool(normalized), s, Ix, Iy, x, y, m, sd, method)
 
@@ -247,6 +274,27 @@ class LuminanceFeature:
                 or desired.normalized != self.normalized):
             raise ValueError("desired must be a LuminanceFeature of the same camera, border and normalisation")
         return self.s - desired.s
+
+
+def _intensities(a: np.ndarray, border: int, normalized: bool) -> tuple[np.ndarray, float, float]:
+    """``(s (N,), m, sigma)`` of a checked image: the grey levels of the pixel set, normalised when asked."""
+    H, W = a.shape
+    s = a[border:H - border, border:W - border].reshape(-1)
+    if normalized:
+        return normalize_intensities(s)
+    return s, 0.0, 1.0
+
+
+def feature_intensities(I: np.ndarray, camera: PinholeCamera, border: int = DEFAULT_BORDER,
+                        normalized: bool = False) -> np.ndarray:
+    """The feature ``s`` (N,) of :meth:`LuminanceFeature.from_image` alone (no gradients): what a law whose
+    interaction matrix is computed at the desired image needs of the current one (the same values)."""
+    if not isinstance(camera, PinholeCamera):
+        raise ValueError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+    a = _check_image("I", I)
+    if a.shape != (camera.height, camera.width):
+        raise ValueError(f"I must have the camera's shape {(camera.height, camera.width)}, got {a.shape}")
+    return _intensities(a, _check_border(border, camera), normalized)[0]
 
 
 def _check_border(border: object, camera: PinholeCamera) -> int:
