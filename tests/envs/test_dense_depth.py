@@ -134,3 +134,31 @@ def test_trains_with_train_py(tmp_path) -> None:
                              checkpoint_freq=64))
     assert result.model.num_timesteps == 128
     assert (tmp_path / "run" / "report" / "report.md").is_file()
+
+
+def test_jump_mask_kernel_equals_differences_and_dilation() -> None:
+    # the evaluation mask's depth-jump part, compiled, against the whole-image differences and OpenCV's 5 x 5
+    # dilation it replaced (including depths that sit at the 5 % threshold's neighbourhood)
+    import cv2
+
+    from vsenvs.envs.dense_depth import _JUMP, _away_from_jumps
+
+    def reference(Z, on, border):
+        jump = np.zeros_like(on)
+        rel_x = np.abs(np.diff(Z, axis=1)) / np.minimum(Z[:, 1:], Z[:, :-1])
+        rel_y = np.abs(np.diff(Z, axis=0)) / np.minimum(Z[1:, :], Z[:-1, :])
+        jump[:, 1:] |= rel_x > _JUMP
+        jump[:, :-1] |= rel_x > _JUMP
+        jump[1:, :] |= rel_y > _JUMP
+        jump[:-1, :] |= rel_y > _JUMP
+        return border & on & ~(cv2.dilate(jump.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0)
+
+    rng = np.random.default_rng(0)
+    for k in range(100):
+        H, W = (int(n) for n in rng.integers(3, 40, 2))
+        Z = 1.0 + rng.random((H, W)) * (0.2 if k % 2 else 0.02)
+        Z[rng.random((H, W)) < 0.05] = 10.0
+        on, border = rng.random((H, W)) < 0.9, rng.random((H, W)) < 0.9
+        out = np.empty_like(on)
+        _away_from_jumps(Z, on, border, _JUMP, out)
+        assert np.array_equal(out, reference(Z, on, border))

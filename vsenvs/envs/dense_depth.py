@@ -8,6 +8,7 @@ from typing import Any, ClassVar
 
 import cv2
 import numpy as np
+from numba import njit
 
 from vsenvs._checks import as_array, check_nonnegative, check_positive
 from vsenvs.envs.base import Measurement, VisualServoEnv
@@ -26,6 +27,41 @@ SCENE_TEXEL = 0.005  # m
 N_TEXTURES = 8  # textures drawn per episode from a fixed pool (each is made once per process)
 PLANE_SIZE = 3.0  # m, the background plane's side
 _FAR_FRACTION = 0.5  # below this fraction of the image on the scene, the scene counts as lost
+_JUMP = 0.05  # a relative depth jump between neighbours above this is a depth discontinuity
+
+
+@njit(cache=True)
+def _away_from_jumps(Z: np.ndarray, on: np.ndarray, border: np.ndarray, jump_ratio: float, out: np.ndarray) -> None:
+    """``out = border & on & ~near_jump`` (each (H, W) bool), near_jump the pixels within 2 (Chebyshev) of a depth
+    jump: a pixel whose depth Z (H, W, m) differs from a 4-neighbour's by more than ``jump_ratio`` of the smaller of
+    the two (both pixels of the pair jump). One compiled pass for what the evaluation mask did with whole-image
+    differences and a 5 x 5 dilation (the same tests on the same doubles, hence the same mask)."""
+    H, W = Z.shape
+    jump = np.zeros((H, W), dtype=np.bool_)
+    for i in range(H):
+        for j in range(W - 1):
+            if abs(Z[i, j + 1] - Z[i, j]) / min(Z[i, j + 1], Z[i, j]) > jump_ratio:
+                jump[i, j] = True
+                jump[i, j + 1] = True
+    for i in range(H - 1):
+        for j in range(W):
+            if abs(Z[i + 1, j] - Z[i, j]) / min(Z[i + 1, j], Z[i, j]) > jump_ratio:
+                jump[i, j] = True
+                jump[i + 1, j] = True
+    rows = np.zeros((H, W), dtype=np.bool_)  # the dilation along each row, then along each column
+    for i in range(H):
+        for j in range(W):
+            if jump[i, j]:
+                for c in range(max(j - 2, 0), min(j + 3, W)):
+                    rows[i, c] = True
+    for i in range(H):
+        for j in range(W):
+            near = False
+            for r in range(max(i - 2, 0), min(i + 3, H)):
+                if rows[r, j]:
+                    near = True
+                    break
+            out[i, j] = border[i, j] and on[i, j] and not near
 
 
 @lru_cache(maxsize=4 * N_TEXTURES)
@@ -211,20 +247,13 @@ class DenseDepthEnv(VisualServoEnv):
 
     def evaluation_mask(self) -> np.ndarray:
         """(H, W) bool: the pixels the estimation error is averaged over (class docstring, Rewards)."""
-        Z = self._Z
         on = self._on_scene
-        jump = np.zeros_like(on)
-        rel_x = np.abs(np.diff(Z, axis=1)) / np.minimum(Z[:, 1:], Z[:, :-1])
-        rel_y = np.abs(np.diff(Z, axis=0)) / np.minimum(Z[1:, :], Z[:-1, :])
-        jump[:, 1:] |= rel_x > 0.05
-        jump[:, :-1] |= rel_x > 0.05
-        jump[1:, :] |= rel_y > 0.05
-        jump[:-1, :] |= rel_y > 0.05
-        near_edge = cv2.dilate(jump.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        smooth = np.empty_like(on)  # inside the border, on the scene, at least 2 pixels from a depth jump
+        _away_from_jumps(self._Z, on, self._border, _JUMP, smooth)
         gx, gy = self.observer._gx, self.observer._gy
         energy = cv2.blur(gx * gx + gy * gy, (5, 5))
         ref = float(np.median(energy[on])) if on.any() else 0.0
-        return self._border & on & ~near_edge & (energy >= 0.1 * ref)
+        return smooth & (energy >= 0.1 * ref)
 
     def _estimation(self) -> tuple[float, np.ndarray, np.ndarray, float]:
         zeta = 1.0 / self._Z
