@@ -309,3 +309,59 @@ def test_rendered_textured_plane_converges_under_two_percent():
     assert errors[0] > 0.3
     assert errors[-1] < 0.02, errors[-1]
     assert np.all(np.diff(errors[:60]) < 0.0)  # a monotone decay while the error is large
+
+
+def _integrate_by_hand(yhat, zhat, Y0, Y1, gx0, gy0, gx1, gy1, xs, ys, fx, fy, v, w, dt, n, h, alpha, k, sigma_m,
+                       zmin, zmax):
+    """The observer's sub-steps written pixel by pixel in plain Python (module docstring: upwind transport, 5-point
+    Laplacian, zero-gradient borders, the mid-interval gradient), the reference of the compiled kernel."""
+    H, W = zhat.shape
+    delta = dt / n
+    ya, za = yhat.copy(), zhat.copy()
+    for step in range(n):
+        t0 = step / n
+        yb, zb = np.empty_like(ya), np.empty_like(za)
+        for i in range(H):
+            for j in range(W):
+                x, y = xs[j], ys[i]
+                psi_x, psi_y = x * v[2] - v[0], y * v[2] - v[1]
+                th_x = x * y * w[0] - (1.0 + x * x) * w[1] + y * w[2]
+                th_y = (1.0 + y * y) * w[0] - x * y * w[1] - x * w[2]
+                gx, gy = 0.5 * (gx0[i, j] + gx1[i, j]), 0.5 * (gy0[i, j] + gy1[i, j])
+                sv = gx * psi_x + gy * psi_y
+                q = k * sigma_m / (abs(sv) + sigma_m) if k > 0.0 else 0.0
+                z = za[i, j]
+                eY = ya[i, j] - (Y0[i, j] + t0 * (Y1[i, j] - Y0[i, j]))
+                yb[i, j] = ya[i, j] + delta * (-(z * sv + (gx * th_x + gy * th_y)) - h * eY)
+                fxn, fyn = z * psi_x + th_x, z * psi_y + th_y
+                zl, zr = za[i, max(j - 1, 0)], za[i, min(j + 1, W - 1)]
+                zu, zd = za[max(i - 1, 0), j], za[min(i + 1, H - 1), j]
+                dzu = z - zl if fxn > 0.0 else zr - z
+                dzv = z - zu if fyn > 0.0 else zd - z
+                transport = -(fxn * fx * dzu + fyn * fy * dzv)
+                source = z * (z * v[2] + (y * w[0] - x * w[1]))
+                lap = fx * fx * (zl + zr - 2.0 * z) + fy * fy * (zu + zd - 2.0 * z)
+                zb[i, j] = min(max(z + delta * (transport + source + alpha * sv * eY + q * lap), zmin), zmax)
+        ya, za = yb, zb
+    return ya, za
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_compiled_substeps_equal_the_pixel_by_pixel_update_bit_for_bit(n):
+    # the kernel's interior columns run as a vectorised loop: every pixel must still get exactly the operations of
+    # the scalar update (upwind branches both ways, clamps at both bounds, the border columns and rows)
+    from vsenvs.estimators.dense import _integrate
+
+    rng = np.random.default_rng(n)
+    H, W = 9, 12
+    Y0, Y1, gx0, gy0, gx1, gy1 = (rng.random((H, W)) for _ in range(6))
+    yhat = rng.random((H, W))
+    zhat = rng.random((H, W)) * 2.0
+    zhat[0, 0], zhat[4, 5] = 0.06, 49.0  # near both bounds
+    xs, ys = np.linspace(-0.4, 0.4, W), np.linspace(-0.3, 0.3, H)
+    v, w = np.array([0.3, -0.2, 0.4]), np.array([0.2, -0.5, 0.3])
+    args = (Y0, Y1, gx0, gy0, gx1, gy1, xs, ys, 30.0, 28.0, v, w, 0.04, n, 10.0, 200.0, 0.02, 0.02, 0.05, 50.0)
+    ya, za = _integrate_by_hand(yhat, zhat, *args)
+    y1, z1 = yhat.copy(), zhat.copy()
+    _integrate(y1, z1, *args, np.empty((H, W)), np.empty((H, W)))
+    assert np.array_equal(y1, ya) and np.array_equal(z1, za)

@@ -193,6 +193,28 @@ def _substeps(zhat: np.ndarray, gx: np.ndarray, gy: np.ndarray, xs: np.ndarray, 
     return max(1, int(math.ceil(dt / delta - 1e-9)))
 
 
+@njit(cache=True, inline="always")
+def _cell(ya: float, y0: float, y1: float, t0: float, z: float, zl: float, zr: float, zu: float, zd: float,
+          sv: float, gth: float, px: float, py: float, tx: float, ty: float, rs: float, q: float, delta: float,
+          h: float, alpha: float, fx: float, fy: float, fx2: float, fy2: float, vz: float, zmin: float,
+          zmax: float) -> tuple[float, float]:
+    """One Euler sub-step of a pixel: the new (Y_hat, zeta_hat) from (ya, z), its neighbours' zeta_hat (left,
+    right, up, down: zl, zr, zu, zd), the two frames' luminance y0, y1 there, the sub-step's start t0 (a fraction of
+    the frame interval) and the pixel's constants of :func:`_integrate` (inlined into it: scalars only)."""
+    eY = ya - (y0 + t0 * (y1 - y0))
+    yn = ya + delta * (-(z * sv + gth) - h * eY)
+    fxn = z * px + tx  # flow, normalized units per second
+    fyn = z * py + ty
+    # upwind: the difference on the side the flow comes from (zero-gradient borders)
+    dzu = z - zl if fxn > 0.0 else zr - z
+    dzv = z - zu if fyn > 0.0 else zd - z
+    transport = -(fxn * fx * dzu + fyn * fy * dzv)
+    source = z * (z * vz + rs)
+    lap = fx2 * (zl + zr - 2.0 * z) + fy2 * (zu + zd - 2.0 * z)
+    zn = z + delta * (transport + source + alpha * sv * eY + q * lap)
+    return yn, min(max(zn, zmin), zmax)
+
+
 @njit(cache=True)
 def _integrate(yhat: np.ndarray, zhat: np.ndarray, Y0: np.ndarray, Y1: np.ndarray, gx0: np.ndarray,
                gy0: np.ndarray, gx1: np.ndarray, gy1: np.ndarray, xs: np.ndarray, ys: np.ndarray, fx: float,
@@ -205,7 +227,7 @@ def _integrate(yhat: np.ndarray, zhat: np.ndarray, Y0: np.ndarray, Y1: np.ndarra
     diffusion gain q and the rotational part of the inverse-depth source."""
     H, W = zhat.shape
     delta = dt / n
-    fx2, fy2 = fx * fx, fy * fy
+    fx2, fy2, vz = fx * fx, fy * fy, v[2]
     px, py = np.empty((H, W)), np.empty((H, W))  # psi
     tx, ty = np.empty((H, W)), np.empty((H, W))  # Theta
     sg, gth = np.empty((H, W)), np.empty((H, W))  # grad Y . psi, grad Y . Theta
@@ -228,23 +250,22 @@ def _integrate(yhat: np.ndarray, zhat: np.ndarray, Y0: np.ndarray, Y1: np.ndarra
         t0 = step / n  # Y at the start of the sub-step: the Euler step's state
         for i in range(H):
             iu, idn = max(i - 1, 0), min(i + 1, H - 1)
-            for j in range(W):
-                jl, jr = max(j - 1, 0), min(j + 1, W - 1)
-                z = za[i, j]
-                eY = ya[i, j] - (Y0[i, j] + t0 * (Y1[i, j] - Y0[i, j]))
-                sv = sg[i, j]
-                yb[i, j] = ya[i, j] + delta * (-(z * sv + gth[i, j]) - h * eY)
-                fxn = z * px[i, j] + tx[i, j]  # flow, normalized units per second
-                fyn = z * py[i, j] + ty[i, j]
-                zl, zr, zu, zd = za[i, jl], za[i, jr], za[iu, j], za[idn, j]
-                # upwind: the difference on the side the flow comes from (zero-gradient borders)
-                dzu = z - zl if fxn > 0.0 else zr - z
-                dzv = z - zu if fyn > 0.0 else zd - z
-                transport = -(fxn * fx * dzu + fyn * fy * dzv)
-                source = z * (z * v[2] + rs[i, j])
-                lap = fx2 * (zl + zr - 2.0 * z) + fy2 * (zu + zd - 2.0 * z)
-                zn = z + delta * (transport + source + alpha * sv * eY + qq[i, j] * lap)
-                zb[i, j] = min(max(zn, zmin), zmax)
+            for j in (0, W - 1):  # the border columns: zero-gradient (the clamped neighbour)
+                jl = j - 1 if j > 0 else 0
+                jr = j + 1 if j < W - 1 else W - 1
+                yn, zn = _cell(ya[i, j], Y0[i, j], Y1[i, j], t0, za[i, j], za[i, jl], za[i, jr], za[iu, j],
+                               za[idn, j], sg[i, j], gth[i, j], px[i, j], py[i, j], tx[i, j], ty[i, j], rs[i, j],
+                               qq[i, j], delta, h, alpha, fx, fy, fx2, fy2, vz, zmin, zmax)
+                yb[i, j] = yn
+                zb[i, j] = zn
+            # the interior columns, their neighbours at j - 1 and j + 1: contiguous loads that LLVM vectorises
+            # (element-wise, the same operations in the same order: the same bits as one pixel at a time)
+            for j in range(1, W - 1):
+                yn, zn = _cell(ya[i, j], Y0[i, j], Y1[i, j], t0, za[i, j], za[i, j - 1], za[i, j + 1], za[iu, j],
+                               za[idn, j], sg[i, j], gth[i, j], px[i, j], py[i, j], tx[i, j], ty[i, j], rs[i, j],
+                               qq[i, j], delta, h, alpha, fx, fy, fx2, fy2, vz, zmin, zmax)
+                yb[i, j] = yn
+                zb[i, j] = zn
         ya, yb = yb, ya
         za, zb = zb, za
     if n % 2 == 1:  # the last sub-step wrote into the buffers
