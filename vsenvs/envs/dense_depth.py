@@ -37,31 +37,25 @@ def _away_from_jumps(Z: np.ndarray, on: np.ndarray, border: np.ndarray, jump_rat
     the two (both pixels of the pair jump). One compiled pass for what the evaluation mask did with whole-image
     differences and a 5 x 5 dilation (the same tests on the same doubles, hence the same mask)."""
     H, W = Z.shape
-    jump = np.zeros((H, W), dtype=np.bool_)
+    jump = np.zeros((H + 4, W + 4), dtype=np.uint8)  # padded by 2: the dilation's loops need no clamped index
     for i in range(H):
         for j in range(W - 1):
-            if abs(Z[i, j + 1] - Z[i, j]) / min(Z[i, j + 1], Z[i, j]) > jump_ratio:
-                jump[i, j] = True
-                jump[i, j + 1] = True
+            a = np.uint8(abs(Z[i, j + 1] - Z[i, j]) / min(Z[i, j + 1], Z[i, j]) > jump_ratio)
+            jump[i + 2, j + 2] |= a
+            jump[i + 2, j + 3] |= a
     for i in range(H - 1):
         for j in range(W):
-            if abs(Z[i + 1, j] - Z[i, j]) / min(Z[i + 1, j], Z[i, j]) > jump_ratio:
-                jump[i, j] = True
-                jump[i + 1, j] = True
-    rows = np.zeros((H, W), dtype=np.bool_)  # the dilation along each row, then along each column
+            a = np.uint8(abs(Z[i + 1, j] - Z[i, j]) / min(Z[i + 1, j], Z[i, j]) > jump_ratio)
+            jump[i + 2, j + 2] |= a
+            jump[i + 3, j + 2] |= a
+    rows = np.zeros((H + 4, W), dtype=np.uint8)  # the dilation along each row, then along each column
+    for i in range(2, H + 2):
+        for j in range(W):
+            rows[i, j] = jump[i, j] | jump[i, j + 1] | jump[i, j + 2] | jump[i, j + 3] | jump[i, j + 4]
     for i in range(H):
         for j in range(W):
-            if jump[i, j]:
-                for c in range(max(j - 2, 0), min(j + 3, W)):
-                    rows[i, c] = True
-    for i in range(H):
-        for j in range(W):
-            near = False
-            for r in range(max(i - 2, 0), min(i + 3, H)):
-                if rows[r, j]:
-                    near = True
-                    break
-            out[i, j] = border[i, j] and on[i, j] and not near
+            near = rows[i, j] | rows[i + 1, j] | rows[i + 2, j] | rows[i + 3, j] | rows[i + 4, j]
+            out[i, j] = border[i, j] and on[i, j] and near == 0
 
 
 @lru_cache(maxsize=4 * N_TEXTURES)
