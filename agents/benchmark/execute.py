@@ -177,6 +177,15 @@ def _node() -> dict[str, str]:
     return node
 
 
+def trial_settings(task: Mapping[str, Any]) -> dict[str, Any]:
+    """The settings a trial's marker records (:data:`TRIAL_SETTINGS`, and ``vec_env`` when it is not "dummy": a
+    marker of a run that trained on the default copies reads as before the option existed)."""
+    out = {k: task[k] for k in TRIAL_SETTINGS}
+    if task.get("vec_env", "dummy") != "dummy":
+        out["vec_env"] = task["vec_env"]
+    return out
+
+
 def run_trial(task: Mapping[str, Any]) -> dict[str, Any]:
     """Train and evaluate one trial (``task``: ``out``, ``env_id``, ``algo``, ``seed``, ``timesteps``, ``episodes``,
     ``eval_seed``, ``env_kwargs``, ``hyperparams``) and write its marker; returns the marker's content.
@@ -199,7 +208,7 @@ def run_trial(task: Mapping[str, Any]) -> dict[str, Any]:
     args = TrainArgs(env=task["env_id"], algo=task["algo"], timesteps=budget, seed=int(task["seed"]),
                      env_kwargs=dict(task["env_kwargs"]), hyperparams=dict(task["hyperparams"]), out=str(folder),
                      eval_episodes=int(task["episodes"]), eval_seed=int(task["eval_seed"]), baselines=[],
-                     progress_bar=False, torch_threads=1,
+                     progress_bar=False, torch_threads=1, vec_env=task.get("vec_env", "dummy"),
                      checkpoint_freq=max(budget // points, 1) if points else max(budget // 4, 1))
     result = train(args, callbacks=[_initial_checkpoint(folder / "checkpoints")] if points else [],
                    command=task.get("command", "vsenvs benchmark"))
@@ -214,7 +223,7 @@ def run_trial(task: Mapping[str, Any]) -> dict[str, Any]:
     marker = {
         "schema": BENCHMARK_SCHEMA,
         "trial": {k: task[k] for k in ("env_id", "algo", "seed", "timesteps")},
-        "settings": {k: task[k] for k in TRIAL_SETTINGS},
+        "settings": trial_settings(task),
         "trained_timesteps": int(result.model.num_timesteps),
         "mean_return": float(np.mean(returns)),
         "returns": returns,
@@ -269,7 +278,7 @@ def _tasks(plan: BenchmarkPlan) -> list[dict[str, Any]]:
                       "eval_seed": plan.eval_seed, "env_kwargs": plan.row_env_kwargs(t.row),
                       "hyperparams": {**plan.hyperparams, **dict(t.hyperparams)},
                       "curve_points": plan.curve_points, "curve_episodes": plan.curve_episodes,
-                      "command": plan.command})
+                      "vec_env": plan.vec_env, "command": plan.command})
     # The baseline evaluations after the trials: short tasks fill the gaps left by the long ones.
     for row, specs in plan.baselines.items():
         tasks.append({"kind": "baselines", "out": str(plan.out), "folder": f"baselines/{row_slug(row)}",
@@ -290,7 +299,7 @@ def _finished(task: Mapping[str, Any]) -> dict[str, Any] | None:
         if marker is None:
             return None
         want = {"trial": {k: task[k] for k in ("env_id", "algo", "seed", "timesteps")},
-                "settings": {k: task[k] for k in TRIAL_SETTINGS}}
+                "settings": trial_settings(task)}
         got = {"trial": marker.get("trial"), "settings": marker.get("settings")}
     else:
         marker = _read_marker(folder / BASELINE_MARKER)

@@ -91,6 +91,9 @@ class BenchmarkArgs:
     """Environment arguments of every trial and baseline, key=value (obs_mode=rgb: the pixels track, CNN policy)."""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """Hyperparameter overrides of every trial, key=value (dotted keys reach into dicts)."""
+    vec_env: str | None = None
+    """The training copies of every trial: dummy (SB3's DummyVecEnv), subproc or batched (vsenvs.make_vec, for the
+    ids and arguments it supports; bit-identical to dummy) (none: dummy)."""
     config: str | None = None
     """A YAML file with any of these options (benchmarks/suite.yml); options given on the command line win. It may
     also hold grid: a list of {envs: [...], algos: [...]} blocks (each env x algo x seed is a trial)."""
@@ -153,6 +156,7 @@ class BenchmarkPlan:
     settings: dict[str, Any] = field(default_factory=dict)
     curve_points: int = 5
     curve_episodes: int = 5
+    vec_env: str = "dummy"
 
     #: the environment id and the track env kwargs of each row
     rows: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=dict)
@@ -292,6 +296,7 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
                          f"first ones of the final evaluation's seeds, got {curve_episodes!r}")
     env_kwargs = dict(get("env_kwargs", {}) or {})
     hyperparams = dict(get("hyperparams", {}) or {})
+    vec_env = get("vec_env", None) or "dummy"
     if args.envs is not None or args.algos is not None or "grid" not in cfg:
         blocks = [{"envs": get("envs", None), "algos": get("algos", "ppo")}]
     else:
@@ -325,7 +330,7 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
         row = row_key(env_id, track)
         targs = TrainArgs(env=env_id, algo=algo, timesteps=timesteps, seed=seeds[0],
                           env_kwargs={**env_kwargs, **track}, hyperparams={**hyperparams, **block_hp},
-                          eval_episodes=episodes, eval_seed=eval_seed,
+                          eval_episodes=episodes, eval_seed=eval_seed, vec_env=vec_env,
                           baselines=None if row not in baselines_of else [], progress_bar=False)
         try:
             plan = plan_run(targs, check_folder=False)
@@ -356,12 +361,14 @@ def plan_benchmark(args: BenchmarkArgs, command: str | None = None) -> Benchmark
             raise ValueError(f"--out {str(out)!r} holds a benchmark; continue it with --resume or choose another "
                              "--out")
     settings = {"episodes": episodes, "eval_seed": eval_seed, "env_kwargs": env_kwargs, "hyperparams": hyperparams,
-                "curve_points": curve_points, "curve_episodes": curve_episodes}
+                "curve_points": curve_points, "curve_episodes": curve_episodes,
+                **({"vec_env": vec_env} if vec_env != "dummy" else {})}
     return BenchmarkPlan(out=out, trials=trials, baselines=baselines_of, rows=rows, episodes=episodes,
                          eval_seed=eval_seed,
                          env_kwargs=env_kwargs, hyperparams=hyperparams, workers=workers, address=address,
                          resume=bool(args.resume), command=command if command is not None else shlex.join(sys.argv),
-                         settings=settings, curve_points=curve_points, curve_episodes=curve_episodes)
+                         settings=settings, curve_points=curve_points, curve_episodes=curve_episodes,
+                         vec_env=vec_env)
 
 
 def build_parser(prog: str = "vsenvs benchmark") -> argparse.ArgumentParser:

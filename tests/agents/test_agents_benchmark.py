@@ -524,3 +524,22 @@ def test_grid_blocks_that_disagree_on_hyperparams_are_refused(tmp_path):
     with pytest.raises(ValueError, match="env_kwargs must be a mapping"):
         plan_benchmark(BenchmarkArgs(out=str(tmp_path / "b"), config=str(cfg)))
     assert not (tmp_path / "b").exists()
+
+
+def test_vec_env_batched_reaches_the_trials_and_is_checked_before_anything_runs(tmp_path):
+    from agents.benchmark.execute import _tasks, trial_settings
+
+    out = tmp_path / "b"
+    args = BenchmarkArgs(out=str(out), envs="vsenvs/PointDepth-v0", seeds="0", timesteps=256, vec_env="batched",
+                         env_kwargs={"robot": "free"}, progress=False)
+    plan = plan_benchmark(args)
+    (task,) = [t for t in _tasks(plan) if t["kind"] == "trial"]
+    assert task["vec_env"] == "batched" and trial_settings(task)["vec_env"] == "batched"
+    # the default copies leave the marker's settings as they were before the option
+    plain = plan_benchmark(BenchmarkArgs(out=str(out), envs="vsenvs/PointDepth-v0", seeds="0", timesteps=256))
+    assert "vec_env" not in trial_settings([t for t in _tasks(plain) if t["kind"] == "trial"][0])
+    with pytest.raises(ValueError, match="vec_env 'batched' supports the envs"):
+        plan_benchmark(BenchmarkArgs(out=str(out), envs="vsenvs/SphereRadius-v0", seeds="0", vec_env="batched"))
+    with pytest.raises(ValueError, match="vec_env must be one of"):
+        plan_benchmark(BenchmarkArgs(out=str(out), envs="vsenvs/PointDepth-v0", seeds="0", vec_env="threads"))
+    assert not out.exists()
