@@ -41,6 +41,9 @@ Baselines (name: law; environments; when it is an oracle):
 * ``active-slam``: DWA plus the expected reduction of ``log det P`` of pose and map; ActiveSLAM.
 * ``photometric-vs``: ViSP's Levenberg-Marquardt law on the luminance of every pixel (raw or zero-mean
   normalised intensities, L at the desired or the current image); PhotometricServo; never an oracle.
+* ``learned-estimator``: the motion of a named law (``motion=active-sfm``), the prediction of a recurrent network
+  trained by ``vsenvs fit-estimator`` (``model=DIR``); every environment with an estimated quantity, with
+  ``estimator="agent"``; needs torch (:mod:`baselines.learned`).
 * ``random``: uniform random actions, seeded; every environment.
 
 The laws themselves are pure functions in :mod:`baselines.laws`.
@@ -54,6 +57,7 @@ from typing import Any
 from baselines._base import ALL_ENVS, BaselinePolicy, finish_episode, play_episode
 from baselines.active import ActiveSfMPolicy, ConstantVelocityPolicy, RandomPolicy, VIExcitationPolicy
 from baselines.dense import ActiveDensePolicy
+from baselines.learned import LearnedEstimatorPolicy
 from baselines.mobile import MobileIBVSPolicy
 from baselines.photometric import PhotometricVSPolicy
 from baselines.servo import (
@@ -86,7 +90,7 @@ _CLASSES: dict[str, type[BaselinePolicy]] = {
     for cls in (IBVSPolicy, PBVSPolicy, HybridVSPolicy, IBVSActivePolicy, IBVSPIPolicy, IBVSFeedforwardPolicy,
                 ActiveSfMPolicy, ConstantVelocityPolicy,
                 VIExcitationPolicy, MobileIBVSPolicy, ActiveDensePolicy, GoToGoalPolicy, DWAPolicy, ActiveSLAMPolicy,
-                PhotometricVSPolicy, RandomPolicy)
+                PhotometricVSPolicy, LearnedEstimatorPolicy, RandomPolicy)
 }
 
 BASELINES: tuple[str, ...] = tuple(_CLASSES)
