@@ -17,6 +17,12 @@ Subcommands:
   and robot, the vector env and a PPO training, failing on growth of memory, descriptors or PyBullet clients or on
   any non-finite value (:mod:`agents.soak`).
 * ``vsenvs train ...``: the same as ``python train.py ...``.
+* ``vsenvs fit-estimator --env ID --episodes N --motions active-sfm,constant-velocity,random --out DIR ...``:
+  record episodes in the agent-estimation mode and fit the recurrent estimator of the ``learned-estimator``
+  baseline (:mod:`agents.estimator`; see ``vsenvs fit-estimator --help``).
+* ``vsenvs eval-estimator --model DIR --motions SPECS --pixel-noise PX ... --out DIR``: the learned estimator beside
+  the observer on the same episodes and motions: errors at fixed times, success, error-vs-time plot
+  (:mod:`agents.estimator_eval`).
 * ``vsenvs benchmark ...``: the suite benchmark, environment x algorithm x seed against the baselines, serially or
   on Ray (:mod:`agents.benchmark`; see ``vsenvs benchmark --help``).
 """
@@ -223,6 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("train", help="train an agent and report it (the options of train.py; see vsenvs train --help)",
                    add_help=False)
+    sub.add_parser("fit-estimator", help="record episodes under analytic motions and fit the recurrent estimator "
+                   "of the learned-estimator baseline (see vsenvs fit-estimator --help)", add_help=False)
+    sub.add_parser("eval-estimator", help="the learned estimator beside the observer on the same episodes and "
+                   "motions (see vsenvs eval-estimator --help)", add_help=False)
     sub.add_parser("benchmark", help="the suite benchmark: env x algo x seed trials against the baselines, serially "
                    "or on Ray, with rliable statistics (see vsenvs benchmark --help)", add_help=False)
     return parser
@@ -237,6 +247,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return train_main(argv[1:], prog="vsenvs train")
     if argv[:1] == ["speed"]:
         return speed_main(argv[1:])
+    if argv[:1] == ["fit-estimator"]:
+        from agents.estimator import main as fit_main
+
+        return fit_main(argv[1:])
+    if argv[:1] == ["eval-estimator"]:
+        from agents.estimator_eval import main as eval_main
+
+        return eval_main(argv[1:])
     if argv[:1] == ["benchmark"]:
         from agents.benchmark import main as benchmark_main
 
