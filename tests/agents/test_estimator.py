@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 import vsenvs  # noqa: F401  (registers the ids)
-from baselines import make_baseline
+from baselines import make_baseline, play_episode
 from baselines.learned import load_estimator, motion_part
 
 torch = pytest.importorskip("torch")
@@ -179,6 +179,11 @@ def test_the_comparison_scores_the_observer_as_the_observer_mode(fitted: Path) -
     np.testing.assert_allclose(cond["episodes"][0]["observer"], want, rtol=1e-5, atol=1e-6)
     summary = summarise(cond)
     assert summary["observer"]["success_rate"] == 1.0  # active-sfm converges in about 1.4 s (docs/baselines.md)
+    # the success time is the end of the agent-mode episode of active-sfm predicting the observer (vsenvs bench's)
+    agent = make_env(ENV, {"robot": "free", "estimator": "agent"})
+    last, _ = play_episode(agent, make_baseline("active-sfm", agent), seed=1000)
+    agent.close()
+    assert last["is_success"] and cond["episodes"][0]["observer_success_time"] == last["time"]
 
 
 BAD = [
