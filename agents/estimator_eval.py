@@ -170,8 +170,12 @@ def plot_error_vs_time(conditions: Sequence[dict[str, Any]], path: str | Path, t
     import matplotlib.pyplot as plt
 
     n = len(conditions)
-    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 2.8), sharey=True, squeeze=False)
-    for ax, cond in zip(axes[0], conditions):
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), sharey=True, squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax, cond in zip(axes.flat, conditions):
         T = max(len(ep["time"]) for ep in cond["episodes"])
         t = np.arange(T) * float(cond["dt"])
         for key, colour in (("observer", "tab:blue"), ("learned", "tab:orange")):
@@ -186,7 +190,8 @@ def plot_error_vs_time(conditions: Sequence[dict[str, Any]], path: str | Path, t
         ax.set_yscale("log")
         ax.set_xlabel("time (s)")
         ax.set_title(f"{cond['motion']}, noise {cond['pixel_noise']:g} px", fontsize=8)
-    axes[0][0].set_ylabel("estimation error")
+    for row in axes:
+        row[0].set_ylabel("estimation error")
     axes[0][0].legend(fontsize=7)
     if title:
         fig.suptitle(title, fontsize=9)
