@@ -224,3 +224,44 @@ def test_an_existing_out_needs_resume_and_resume_the_same_arguments(fitted: Path
         main(["--env", "vsenvs/PhotometricServo-v0", "--out", str(fitted / "x")])
     assert exc.value.code == 2 and "no estimated quantity" in capsys.readouterr().err
     assert sorted(p.name for p in fitted.rglob("*")) == before
+
+
+def test_vsenvs_bench_runs_the_learned_estimator_beside_the_observer(fitted: Path) -> None:
+    """The spec of the command line, through the evaluator of ``vsenvs bench``: same seeds, the learned estimator's
+    per-step errors are its predictions' (recomputed here from its own step-by-step run)."""
+    from agents.evaluate import evaluate
+
+    spec = f"learned-estimator:model={fitted},motion=active-sfm"
+    results = evaluate(ENV, ["active-sfm", spec], episodes=1, seed=1000,
+                       env_kwargs={"estimator": "agent", "robot": "free"}, progress=False, command="test")
+    from agents.estimator_eval import compare_estimators
+
+    rows = {ep["policy"]: ep for ep in results["episodes"]}
+    assert set(rows) == {"active-sfm", spec} and rows["active-sfm"]["seed"] == rows[spec]["seed"] == 1000
+    assert rows["active-sfm"]["metrics"]["success"]
+    # the environment's own score of each step's prediction (the bench's series, after the reset's NaN) is the
+    # learned series of eval-estimator on the same seed and motion, for as long as the bench's episode runs
+    scored = np.asarray(results["series"][spec]["episodes"][0]["estimation_error"][1:], dtype=np.float64)
+    learned = compare_estimators(fitted, "active-sfm", episodes=1, seed=1000)["episodes"][0]["learned"]
+    assert len(scored) == rows[spec]["metrics"]["length"] and len(scored) > 20
+    np.testing.assert_allclose(scored, learned[:len(scored)], rtol=1e-5, atol=1e-6)
+
+
+def test_eval_estimator_refuses_bad_arguments_before_writing(fitted: Path, tmp_path, capsys) -> None:
+    from agents.estimator_eval import compare_estimators
+    from agents.estimator_eval import main as eval_main
+
+    with pytest.raises(ValueError, match="^model must be a finished"):
+        compare_estimators(tmp_path)
+    with pytest.raises(ValueError, match="^episodes must be an integer >= 1"):
+        compare_estimators(fitted, episodes=0)
+    with pytest.raises(ValueError, match="^pixel_noise must be"):
+        compare_estimators(fitted, pixel_noise=-1.0)
+    with pytest.raises(ValueError, match="unknown baseline 'wiggle'"):
+        compare_estimators(fitted, motion="wiggle")
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "x").write_text("")
+    with pytest.raises(SystemExit):
+        eval_main(["--model", str(fitted), "--out", str(busy)])
+    assert "exists and is not empty" in capsys.readouterr().err and sorted(busy.iterdir()) == [busy / "x"]
