@@ -189,8 +189,9 @@ _PREDICTING_KINDS: tuple[str, ...] = tuple(dict.fromkeys(s.kind for s in ENVS if
 
 
 class LearnedEstimatorPolicy(BaselinePolicy):
-    """``learned-estimator``: the motion of the analytic law ``motion``, the prediction of a recurrent network
-    trained by ``vsenvs fit-estimator`` (module docstring); environments with ``estimator="agent"`` only.
+    """``learned-estimator``: the motion of the analytic law ``motion`` and the prediction of a recurrent network
+    fitted by ``vsenvs fit-estimator``, in the agent-estimation mode (``estimator="agent"``). The module docstring
+    says what the network reads and when its prediction is scored (docs/learned-perception.md#learned-estimator).
 
     Args:
         model: the run folder of ``vsenvs fit-estimator`` (its ``model.pt``, ``data.yml``, ``normalisation.yml``).
