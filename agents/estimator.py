@@ -608,7 +608,10 @@ def _write_curve(path: Path, curve: list[dict[str, float]]) -> None:
 # ---------------------------------------------------------------------------------------------------- command line
 def build_parser(prog: str = "vsenvs fit-estimator") -> argparse.ArgumentParser:
     """The argument parser generated from :class:`FitArgs`."""
-    parser = argparse.ArgumentParser(prog=prog, description=(__doc__ or "").split("\n\n")[0].replace("``", ""))
+    from agents.cli import _plain_text
+
+    summary = " ".join((__doc__ or "").split("\n\n")[0].split())
+    parser = argparse.ArgumentParser(prog=prog, description=_plain_text(summary))
     add_dataclass_arguments(parser, FitArgs)
     return parser
 

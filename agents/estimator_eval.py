@@ -203,7 +203,10 @@ def plot_error_vs_time(conditions: Sequence[dict[str, Any]], path: str | Path, t
 
 
 def build_parser(prog: str = "vsenvs eval-estimator") -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=prog, description=(__doc__ or "").split("\n\n")[0].replace("``", ""))
+    from agents.cli import _plain_text
+
+    summary = " ".join((__doc__ or "").split("\n\n")[0].split())
+    parser = argparse.ArgumentParser(prog=prog, description=_plain_text(summary))
     parser.add_argument("--model", required=True, help="the run folder of vsenvs fit-estimator")
     parser.add_argument("--motions", default="active-sfm",
                         help="motion specs separated by ';' (or ',': a key=value piece continues the spec before it)")
