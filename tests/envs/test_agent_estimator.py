@@ -201,3 +201,16 @@ def test_a_law_with_the_observer_prediction_through_the_flat_action() -> None:
         if terminated or truncated:
             break
     env.close()
+
+
+def test_an_off_policy_learner_trains_with_prediction(tmp_path) -> None:
+    """SAC on estimator=agent through train.py (FlatPrediction around each copy): a real tiny run, its model acting
+    in the flat Box of the motion and the prediction."""
+    from agents.train import TrainArgs, train
+
+    result = train(TrainArgs(env="vsenvs/SphereRadius-v0", algo="sac", timesteps=200, seed=0,
+                             env_kwargs={"robot": "free", "estimator": "agent"},
+                             hyperparams={"learning_starts": 50, "batch_size": 32, "buffer_size": 1000},
+                             out=str(tmp_path / "run"), eval_episodes=1, baselines=[], progress_bar=False))
+    assert result.model.num_timesteps == 200
+    assert result.model.action_space.shape == (7,)  # the twist (6) then 1/R (1)
