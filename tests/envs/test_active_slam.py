@@ -11,6 +11,7 @@ import pytest
 from scipy.stats import chi2
 
 import vsenvs  # noqa: F401
+from vsenvs.estimators.gaussian_sum_slam import GaussianSumSLAM
 
 ENV_ID = "vsenvs/ActiveSLAM-v0"
 
@@ -251,6 +252,30 @@ def test_the_depth_filters_change_the_estimate_only(slam_filter: str) -> None:
     n = 3 + 2 * 8
     np.testing.assert_array_equal(runs[slam_filter][:, :n], runs["dd-ekf"][:, :n])
     assert np.abs(runs[slam_filter][:, n:] - runs["dd-ekf"][:, n:]).max() > 1e-6
+
+
+def test_the_gaussian_sum_filter_changes_the_estimate_only() -> None:
+    """``"gsf-dd-ekf"`` (vsenvs.estimators.gaussian_sum_slam) gets the camera's range, changes the estimate and never
+    the simulated robot under the same actions, keeps every entry of ``info`` finite and reports the sum's pose
+    covariance; v0's default filter stays the EKF."""
+    runs = {}
+    for name in ("dd-ekf", "gsf-dd-ekf"):
+        env = gym.make(ENV_ID, slam_filter=name)
+        _, info = env.reset(seed=11)
+        rows = []
+        for _ in range(40):
+            obs, reward, _, _, info = env.step(_weave(info["time"]))
+            assert np.isfinite(info["estimate"]).all() and np.isfinite(info["estimate_covariance"]).all()
+            rows.append(np.concatenate([info["true_value"], info["estimate"]]))
+        runs[name] = np.array(rows)
+        ekf = env.unwrapped.ekf
+        np.testing.assert_allclose(info["estimate_covariance"][:3, :3], ekf.pose_covariance, rtol=1e-9, atol=1e-15)
+        env.close()
+    assert isinstance(ekf, GaussianSumSLAM) and ekf.components >= 1
+    assert ekf.depth_means[0] == pytest.approx(1.0 / env.unwrapped.max_range)
+    n = 3 + 2 * 8
+    np.testing.assert_array_equal(runs["gsf-dd-ekf"][:, :n], runs["dd-ekf"][:, :n])
+    assert np.abs(runs["gsf-dd-ekf"][:, n:] - runs["dd-ekf"][:, n:]).max() > 1e-6
 
 
 def test_run_to_time_limit_reports_success_and_collision_without_ending() -> None:

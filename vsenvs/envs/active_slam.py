@@ -46,6 +46,7 @@ from vsenvs.envs.base import (
     v1_terms,
 )
 from vsenvs.estimators.ekf_slam import EKFSLAM
+from vsenvs.estimators.gaussian_sum_slam import GaussianSumSLAM
 from vsenvs.registry import CONTROL_MODES, MOBILE_ROBOTS
 from vsenvs.sim import Simulation
 from vsenvs.sim.diffdrive import DiffDriveRobot
@@ -62,8 +63,11 @@ ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
 #: ``"log-dd-ekf"`` (``"dd-ekf"`` with each landmark's inverse depth held as its logarithm, whose prior spans the
 #: camera's range ``[min_range, max_range]``: no mass at negative or beyond-range depths) and
 #: ``"gs-dd-ekf"`` (``"dd-ekf"`` with a delayed use of each landmark: a Gaussian sum over its inverse depth,
-#: weighted by its bearings, until one of the sum's terms holds ``DEPTH_CONFIDENCE`` of the weight).
-SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf", "log-dd-ekf", "gs-dd-ekf")
+#: weighted by its bearings, until one of the sum's terms holds ``DEPTH_CONFIDENCE`` of the weight) and
+#: ``"gsf-dd-ekf"`` (a Gaussian sum over the whole state, vsenvs.estimators.gaussian_sum_slam: one ``"dd-ekf"`` per
+#: combination of depth terms of the landmarks not yet resolved, weighted by the bearings' likelihoods, merged once
+#: a landmark's terms agree).
+SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf", "log-dd-ekf", "gs-dd-ekf", "gsf-dd-ekf")
 #: ``"gs-dd-ekf"``: the number of terms of the Gaussian sum over [min_range, max_range] (neighbours two sigma apart,
 #: each of std 9.7 % of its inverse depth for the default range 0.6-5 m), the weight that confirms one and the
 #: factor on the confirmed term's std (vsenvs.estimators.ekf_slam).
@@ -258,8 +262,10 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
     grows above its chi-square band under the closed-loop baselines; ``"oc-ekf"``, the observability-constrained
     EKF; ``"dd-ekf"``, the second-order divided-difference bearing update; ``"log-dd-ekf"``, the same with the
     inverse depths held as logarithms; ``"gs-dd-ekf"``, the same with a Gaussian sum over each landmark's inverse
-    depth and its delayed use until one term is confirmed; see ``vsenvs.estimators.ekf_slam`` and
-    docs/maths.md#ekf-slam-consistency for what each achieves), ``run_to_time_limit=False`` (True: neither success
+    depth and its delayed use until one term is confirmed; ``"gsf-dd-ekf"``, a Gaussian sum over the whole state,
+    one ``"dd-ekf"`` per combination of depth terms of the landmarks not yet resolved; see
+    ``vsenvs.estimators.ekf_slam``, ``vsenvs.estimators.gaussian_sum_slam`` and docs/maths.md#ekf-slam-consistency
+    for what each achieves), ``run_to_time_limit=False`` (True: neither success
     nor a collision ends the episode, ``info["is_success"]``, ``info["collision"]`` and the collision term are still
     reported each step; for studies of the estimator over the whole time limit, ``tools/slam_nees.py``, not for
     training), ``version=0`` (1: the success-aligned rewards, as ``ActiveSLAM-v1`` registers it; see the version
@@ -367,15 +373,22 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         sigma = max(self.pixel_noise, 0.05) / self.camera.fx
         #: the bearing variance at the image centre (rad^2), for the planners.
         self.bearing_variance = sigma * sigma
-        self.ekf = EKFSLAM(self.n_landmarks, self.robot.half_axle, wheel_noise=self.odometry_noise,
-                           wheel_noise_floor=0.0 if self.odometry_noise > 0 else 1e-5,
-                           camera_offset=self.camera_offset, min_range=0.6,
-                           observability_constrained=self.slam_filter == "oc-ekf",
-                           divided_difference=self.slam_filter in ("dd-ekf", "log-dd-ekf", "gs-dd-ekf"),
-                           log_inverse_depth=self.slam_filter == "log-dd-ekf",
-                           depth_hypotheses=DEPTH_HYPOTHESES if self.slam_filter == "gs-dd-ekf" else 0,
-                           depth_confidence=DEPTH_CONFIDENCE, depth_inflation=DEPTH_INFLATION,
-                           max_range=self.max_range if self.slam_filter in ("log-dd-ekf", "gs-dd-ekf") else None)
+        noise_floor = 0.0 if self.odometry_noise > 0 else 1e-5
+        if self.slam_filter == "gsf-dd-ekf":
+            self.ekf: EKFSLAM | GaussianSumSLAM = GaussianSumSLAM(
+                self.n_landmarks, self.robot.half_axle, wheel_noise=self.odometry_noise, wheel_noise_floor=noise_floor,
+                camera_offset=self.camera_offset, min_range=0.6, max_range=self.max_range,
+                depth_hypotheses=DEPTH_HYPOTHESES)
+        else:
+            self.ekf = EKFSLAM(self.n_landmarks, self.robot.half_axle, wheel_noise=self.odometry_noise,
+                               wheel_noise_floor=noise_floor,
+                               camera_offset=self.camera_offset, min_range=0.6,
+                               observability_constrained=self.slam_filter == "oc-ekf",
+                               divided_difference=self.slam_filter in ("dd-ekf", "log-dd-ekf", "gs-dd-ekf"),
+                               log_inverse_depth=self.slam_filter == "log-dd-ekf",
+                               depth_hypotheses=DEPTH_HYPOTHESES if self.slam_filter == "gs-dd-ekf" else 0,
+                               depth_confidence=DEPTH_CONFIDENCE, depth_inflation=DEPTH_INFLATION,
+                               max_range=self.max_range if self.slam_filter in ("log-dd-ekf", "gs-dd-ekf") else None)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         n = self.n_landmarks
@@ -611,7 +624,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
         seen = self.ekf.initialised.copy()
         visible = meas["visible"]
         pose_err, head_err, map_err = self._errors() if errors is None else errors
-        pose_cov = self.ekf._p[:3, :3]
+        pose_cov = self.ekf.pose_covariance
         dist = self._goal_distance()
         return {
             "task_error": dist,
