@@ -2,10 +2,10 @@
 
 ``python tools/slam_nees.py --runs 30 --seed 2000`` prints a Markdown table: odometry noise (half, default, twice
 the default 0.05) x planner (``go-to-goal``, ``dwa``, ``active-slam``) x filter (``slam_filter``: ``"ekf"``, v0,
-``"oc-ekf"``, ``"dd-ekf"``, ``"log-dd-ekf"``, ``"gs-dd-ekf"``) -> the fraction of the 300 steps at which the pose
-NEES averaged over the M runs lies in the chi-square 95 % band ``[chi2.ppf(0.025, 3M) / M, chi2.ppf(0.975, 3M) /
-M]``, the median over the steps of that averaged NEES (3 is consistent), the same two figures for the map NEES
-(below), and for the pose NEES of the prediction alone (the motion model's check, :func:`patrol_run`).
+``"oc-ekf"``, ``"dd-ekf"``, ``"log-dd-ekf"``, ``"gs-dd-ekf"``, ``"gsf-dd-ekf"``) -> the fraction of the 300 steps at
+which the pose NEES averaged over the M runs lies in the chi-square 95 % band ``[chi2.ppf(0.025, 3M) / M,
+chi2.ppf(0.975, 3M) / M]``, the median over the steps of that averaged NEES (3 is consistent), the same two figures
+for the map NEES (below), and for the pose NEES of the prediction alone (the motion model's check, :func:`patrol_run`).
 
 How every run lasts the 300 steps: the environment is made with ``run_to_time_limit=True`` (reaching the goal or
 touching a post is reported in ``info`` but ends nothing), and the planner patrols: its goal (``info["goal"]`` as the

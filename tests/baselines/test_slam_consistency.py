@@ -2,7 +2,8 @@
 30 seeded runs of 300 steps patrolling between the goal and the start, ``run_to_time_limit=True``).
 
 The default run checks the motion model against the simulator: the filter's prediction alone (fed the encoder
-increments, no bearing) is consistent with the base's wheel slip. The slow tests check it in every setting, the pose
+increments, no bearing) is consistent with the base's wheel slip; and the Gaussian-sum filter ``gsf-dd-ekf`` on 10
+runs. The slow tests check it in every setting, the pose
 part of the target in the settings where docs/maths.md#ekf-slam-consistency measures it met, and the whole target
 for the filter with its updates, which those measurements show is not met yet (hence the strict xfail: it fails as
 soon as the target is reached, so that the mark is removed)."""
@@ -36,6 +37,23 @@ def test_the_motion_model_is_consistent_over_the_whole_patrol() -> None:
     assert r["pose_curve"].shape == (300,)
 
 
+def test_the_gaussian_sum_filter_is_consistent_on_ten_runs() -> None:
+    """The CI-sized check of ``gsf-dd-ekf`` (vsenvs.estimators.gaussian_sum_slam): 10 runs of 300 steps of go-to-goal
+    at the default noise, where the full measurement (30 runs) finds its pose NEES inside the band at 95 % of the
+    steps. The pose NEES averaged over the 10 runs lies in the 10-run band at >= 80 % of the steps with its median in
+    the band, and the pooled map NEES per landmark has a median near 2. The standard EKF fails the same pose check
+    (its median is above the band's centre and it is inside at fewer steps), so the check can tell."""
+    seeds = range(2000, 2010)
+    r = consistency("go-to-goal", 0.05, "gsf-dd-ekf", seeds)
+    lo, hi = r["band"]
+    assert (lo, hi) == pytest.approx((chi2.ppf(0.025, 30) / 10, chi2.ppf(0.975, 30) / 10))
+    assert r["pose_inside"] >= 0.8, r["pose_inside"]
+    assert lo <= r["pose_median"] <= hi, r["pose_median"]
+    assert 1.2 <= r["map_median"] <= 2.8, r["map_median"]
+    ekf = consistency("go-to-goal", 0.05, "ekf", seeds)
+    assert ekf["pose_inside"] < r["pose_inside"] and ekf["pose_median"] > r["pose_median"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("noise, planner", list(itertools.product(NOISES, PLANNERS)))
 def test_the_motion_model_is_consistent_in_every_setting(noise: float, planner: str) -> None:
@@ -46,10 +64,19 @@ def test_the_motion_model_is_consistent_in_every_setting(noise: float, planner: 
 
 
 #: (slam_filter, odometry noise, planner) where the pose NEES is measured inside its band at >= 80 % of the steps
-#: (docs/maths.md#ekf-slam-consistency: 92, 98, 86, 85, 83 %; gs-dd-ekf at half the noise under active-slam, where
-#: the map NEES is inside too, is asserted below).
+#: (docs/maths.md#ekf-slam-consistency: 92, 98, 86, 85, 83 %; gsf-dd-ekf 96, 95, 95, 96, 95, 81, 86 %; where the
+#: map NEES is inside too, the whole target is asserted below).
 POSE_TARGET_MET = (("dd-ekf", 0.025, "go-to-goal"), ("gs-dd-ekf", 0.025, "go-to-goal"), ("gs-dd-ekf", 0.025, "dwa"),
-                   ("dd-ekf", 0.025, "active-slam"), ("dd-ekf", 0.05, "active-slam"))
+                   ("dd-ekf", 0.025, "active-slam"), ("dd-ekf", 0.05, "active-slam"),
+                   ("gsf-dd-ekf", 0.025, "go-to-goal"), ("gsf-dd-ekf", 0.025, "dwa"),
+                   ("gsf-dd-ekf", 0.025, "active-slam"), ("gsf-dd-ekf", 0.05, "go-to-goal"),
+                   ("gsf-dd-ekf", 0.05, "active-slam"), ("gsf-dd-ekf", 0.1, "go-to-goal"),
+                   ("gsf-dd-ekf", 0.1, "active-slam"))
+#: where the pose and the map NEES are both measured inside their bands at >= 80 % of the steps (pose, map):
+#: gs-dd-ekf 96, 84 %; gsf-dd-ekf 96, 81 %; 95, 96 %; 95, 94 %; 81, 84 %.
+WHOLE_TARGET_MET = (("gs-dd-ekf", 0.025, "active-slam"), ("gsf-dd-ekf", 0.025, "go-to-goal"),
+                    ("gsf-dd-ekf", 0.025, "active-slam"), ("gsf-dd-ekf", 0.05, "active-slam"),
+                    ("gsf-dd-ekf", 0.1, "go-to-goal"))
 
 
 @pytest.mark.slow
@@ -64,27 +91,28 @@ def test_the_pose_target_where_it_is_met(slam_filter: str, noise: float, planner
 
 
 @pytest.mark.slow
-def test_the_whole_target_where_it_is_met() -> None:
-    """The whole target in the one setting where it is measured met (docs/maths.md#ekf-slam-consistency:
-    ``gs-dd-ekf`` at half the default noise under ``active-slam``, pose 96 %, map 84 %): the pose NEES and the
-    pooled map NEES inside their 95 % bands at >= 80 % of the 300 steps, both medians inside their bands."""
-    r = consistency("active-slam", 0.025, "gs-dd-ekf", SEEDS)
+@pytest.mark.parametrize("slam_filter, noise, planner", WHOLE_TARGET_MET)
+def test_the_whole_target_where_it_is_met(slam_filter: str, noise: float, planner: str) -> None:
+    """The whole target in the settings where it is measured met (docs/maths.md#ekf-slam-consistency): the pose NEES
+    and the pooled map NEES inside their 95 % bands at >= 80 % of the 300 steps, both medians inside their bands."""
+    r = consistency(planner, noise, slam_filter, SEEDS)
     lo, hi = r["band"]
     assert r["pose_inside"] >= 0.8, r["pose_inside"]
     assert r["map_inside"] >= 0.8, r["map_inside"]
     assert lo <= r["pose_median"] <= hi, r["pose_median"]
-    assert 1.6 <= r["map_median"] <= 2.4, r["map_median"]  # 2 per landmark (measured 1.99)
+    assert 1.6 <= r["map_median"] <= 2.4, r["map_median"]  # 2 per landmark (measured 1.66-2.07)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("slam_filter", ["dd-ekf", "gs-dd-ekf"])
+@pytest.mark.parametrize("slam_filter", ["dd-ekf", "gs-dd-ekf", "gsf-dd-ekf"])
 @pytest.mark.xfail(strict=True, reason="measured (docs/maths.md#ekf-slam-consistency): no filter of SLAM_FILTERS "
                    "yet keeps the pose and map NEES inside their bands at 80 % of the steps under every planner and "
-                   "noise (the pose at the default and twice the noise, the map in all settings but one)")
+                   "noise (gsf-dd-ekf: the pose under dwa at the default and twice the noise; the map in 5 of 9 "
+                   "settings)")
 def test_the_target_in_every_setting(slam_filter: str) -> None:
     """The target: the pose NEES (averaged over 30 runs) and the pooled map NEES inside their 95 % bands at >= 80 %
-    of the 300 steps, at half, once and twice the default odometry noise, under each planner, for the two best
-    filters measured (``dd-ekf``, ``gs-dd-ekf``)."""
+    of the 300 steps, at half, once and twice the default odometry noise, under each planner, for the three best
+    filters measured (``dd-ekf``, ``gs-dd-ekf``, ``gsf-dd-ekf``)."""
     missed = {}
     for noise, planner in itertools.product(NOISES, PLANNERS):
         r = consistency(planner, noise, slam_filter, SEEDS)

@@ -52,7 +52,7 @@ from vsenvs.sim import Simulation
 from vsenvs.sim.diffdrive import DiffDriveRobot
 
 __all__ = ["ActiveSLAMEnv", "ROBOTS", "LANDMARK_COLOURS", "UNSEEN_STD", "SLAM_FILTERS", "DEPTH_HYPOTHESES",
-           "DEPTH_CONFIDENCE", "DEPTH_INFLATION"]
+           "DEPTH_CONFIDENCE", "DEPTH_INFLATION", "GSF_DEPTH_HYPOTHESES"]
 
 #: The robot of this environment: the differential-drive base.
 ROBOTS: tuple[str, ...] = MOBILE_ROBOTS
@@ -72,6 +72,9 @@ SLAM_FILTERS: tuple[str, ...] = ("ekf", "oc-ekf", "dd-ekf", "log-dd-ekf", "gs-dd
 #: each of std 9.7 % of its inverse depth for the default range 0.6-5 m), the weight that confirms one and the
 #: factor on the confirmed term's std (vsenvs.estimators.ekf_slam).
 DEPTH_HYPOTHESES = 13
+#: ``"gsf-dd-ekf"``: the terms of each landmark's depth prior (each of std 7.3 % of its inverse depth over 0.6-5 m;
+#: measured better than 13 in docs/maths.md#ekf-slam-consistency), two landmarks open at a time (17^2 components).
+GSF_DEPTH_HYPOTHESES = 17
 DEPTH_CONFIDENCE = 0.999
 DEPTH_INFLATION = 2.0
 
@@ -288,8 +291,9 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
       term ``B = c (T + 1)`` on the step that ends in success (T = 300 steps, the registered time limit), and a
       collision charged as in v0. Every other step returns a reward in ``[-c, 0]``, so a success returns at least ``B
       - c k >= c > 0`` and any other episode at most 0. ``ActiveSLAM-v1`` is registered with
-      ``slam_filter="gs-dd-ekf"``, the filter whose pose NEES is inside its band at the most steps at the default
-      noise (docs/maths.md#ekf-slam-consistency), and ``renderer="raycast"``.
+      ``slam_filter="gs-dd-ekf"``, the filter whose pose NEES was inside its band at the most steps at the default
+      noise when v1 was registered (``"gsf-dd-ekf"``, added since, measures better:
+      docs/maths.md#ekf-slam-consistency), and ``renderer="raycast"``.
     * v0: initial version.
     """
 
@@ -378,7 +382,7 @@ class ActiveSLAMEnv(SimulationLifecycle, gym.Env):
             self.ekf: EKFSLAM | GaussianSumSLAM = GaussianSumSLAM(
                 self.n_landmarks, self.robot.half_axle, wheel_noise=self.odometry_noise, wheel_noise_floor=noise_floor,
                 camera_offset=self.camera_offset, min_range=0.6, max_range=self.max_range,
-                depth_hypotheses=DEPTH_HYPOTHESES)
+                depth_hypotheses=GSF_DEPTH_HYPOTHESES)
         else:
             self.ekf = EKFSLAM(self.n_landmarks, self.robot.half_axle, wheel_noise=self.odometry_noise,
                                wheel_noise_floor=noise_floor,

@@ -12,6 +12,8 @@ All observers share one step interface::
 * :class:`PointDepthEKF`: the classical EKF on (x, y, 1/Z) for N points, same arguments.
 * :class:`EKFSLAM`: EKF-SLAM of a differential-drive robot with bearing-only landmarks (inverse depth):
   ``predict(wheel increments)``, ``update(marker id, bearing, variance)`` with a Mahalanobis gate.
+* :class:`GaussianSumSLAM`: the same SLAM as a Gaussian sum over the whole state (one EKF per combination of the
+  unresolved landmarks' depth terms), ``predict``, ``update_many(visible, bearings, variances)``, ``euclidean()``.
 * :class:`PassiveComplementaryFilter` (Mahony): measurement = attitude (3, 3) or None, velocity = gyro (3,).
 * :class:`VisualInertialObserver` (Scandaroli-Morin-Silveira): measurement = camera pose wMc (4, 4) or None,
   velocity = IMU readings (gyro, accel).
@@ -32,6 +34,7 @@ from vsenvs.estimators.attitude import (
 )
 from vsenvs.estimators.ekf import PointDepthEKF
 from vsenvs.estimators.ekf_slam import EKFSLAM
+from vsenvs.estimators.gaussian_sum_slam import GaussianSumSLAM
 from vsenvs.estimators.sfm_models import (
     CylinderModel,
     PerspectivePointsModel,
@@ -55,6 +58,7 @@ __all__ = [
     "assigned_gain",
     "PointDepthEKF",
     "EKFSLAM",
+    "GaussianSumSLAM",
     "AttitudeEstimate",
     "PassiveComplementaryFilter",
     "ExcitationFilter",

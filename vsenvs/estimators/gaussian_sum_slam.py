@@ -12,7 +12,7 @@ IROS 2005) carried out without their single-state approximations:
   landmark initialised as in ``EKFSLAM`` (anchor and azimuth correlated with the pose) with ``rho`` drawn from term
   ``k`` of the prior ``sum_k N(rho_k, sigma_k^2) / K`` (``EKFSLAM``'s ``depth_means``, ``depth_stds``: ``K`` terms
   in geometric progression over ``[1 / max_range, 1 / min_range]``, neighbours two sigma apart), of weight
-  ``w_c / K``. Each term is narrow (9.7 % of its mean for K = 13 over 0.6-5 m), so the bearing is nearly linear over
+  ``w_c / K``. Each term is narrow (7.3 % of its mean for K = 17 over 0.6-5 m), so the bearing is nearly linear over
   it. A split that would make more than ``max_components`` components waits (*pending*: the landmark's bearings
   are not used, and it is initialised at its first bearing after a merge has freed components); with the default
   ``max_components = K^2`` two landmarks are open at a time.
@@ -213,14 +213,16 @@ class GaussianSumSLAM:
         prune_weight: components of normalised weight below it are dropped.
         merge_ratio: an open landmark's components are merged once the weighted spread of their inverse depths is
             at most this times the mean of their variances (module docstring).
-        max_components: the most components kept; beyond it the open landmark of the smallest spread is merged.
+        max_components: the most components (default ``depth_hypotheses^2``: two landmarks open at a time); a split
+            beyond it waits (module docstring), and beyond it the open landmark of the smallest spread is merged.
+        dd_prediction: the DD2 prediction of each component's pose instead of the EKF's (module docstring).
     """
 
     def __init__(self, n_landmarks: int, half_axle: float, wheel_noise: float = 0.02,
                  wheel_noise_floor: float = 1e-4, camera_offset: tuple[float, float] = (0.0, 0.0),
                  gate_probability: float = 0.99, min_range: float = 0.6, max_range: float = 5.0,
-                 depth_hypotheses: int = 13, prune_weight: float = 1e-4, merge_ratio: float = 0.05,
-                 max_components: int = 169, dd_prediction: bool = False) -> None:
+                 depth_hypotheses: int = 17, prune_weight: float = 1e-4, merge_ratio: float = 0.05,
+                 max_components: int | None = None, dd_prediction: bool = False) -> None:
         self._ekf = EKFSLAM(n_landmarks, half_axle, wheel_noise=wheel_noise, wheel_noise_floor=wheel_noise_floor,
                             camera_offset=camera_offset, gate_probability=gate_probability, min_range=min_range,
                             divided_difference=True, depth_hypotheses=depth_hypotheses, max_range=max_range)
@@ -232,6 +234,8 @@ class GaussianSumSLAM:
         if not 0.0 <= self.prune_weight < 1.0:
             raise ValueError(f"prune_weight must be in [0, 1), got {prune_weight!r}")
         self.merge_ratio = check_positive("merge_ratio", merge_ratio)
+        if max_components is None:
+            max_components = depth_hypotheses**2
         if isinstance(max_components, bool) or not isinstance(max_components, (int, np.integer)) or (
                 max_components < depth_hypotheses):
             raise ValueError(f"max_components must be an integer >= depth_hypotheses ({depth_hypotheses}), got "
