@@ -22,7 +22,7 @@ IROS 2005) carried out without their single-state approximations:
   themselves, which the single-state Gaussian sum of ``gs-dd-ekf`` cannot represent. A bearing outside the
   Mahalanobis gate of every component is rejected (nothing changes); a component whose gate rejects a bearing
   that another admits keeps its state and takes the likelihood as its weight factor.
-* **Prune.** Components of normalised weight below ``prune_weight`` are dropped (the rest renormalised).
+* **Prune.** Components of weight below ``prune_weight`` times the largest are dropped (the rest renormalised).
 * **Merge.** Landmark ``i`` is *open* while its components disagree on its depth. Among the components that
   agree on the terms of the other open landmarks, the spread of ``rho_i`` between them,
   ``sum_c w_c (rho_c - rho_bar)^2``, is compared with the mean of their own variances ``sum_c w_c P_c[rho, rho]``;
@@ -210,7 +210,7 @@ class GaussianSumSLAM:
         n_landmarks, half_axle, wheel_noise, wheel_noise_floor, camera_offset, gate_probability, min_range,
             max_range, depth_hypotheses: as for ``EKFSLAM`` (``max_range`` required; ``depth_hypotheses`` = K,
             the terms of each landmark's depth prior).
-        prune_weight: components of normalised weight below it are dropped.
+        prune_weight: components of weight below it times the largest weight are dropped.
         merge_ratio: an open landmark's components are merged once the weighted spread of their inverse depths is
             at most this times the mean of their variances (module docstring).
         max_components: the most components (default ``depth_hypotheses^2``: two landmarks open at a time); a split
