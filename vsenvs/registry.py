@@ -148,11 +148,12 @@ _V1_CHANGES: dict[str, dict[str, Any]] = {
     # the observer's accelerometer-bias error decays with a time constant of 10-14 s under vi-excitation: 40 s
     # leave it at 0.03-0.15 (success rule 0.02), 80 s let it meet the rule (docs/environments.md, "v1 rewards")
     "vsenvs/VisualInertialCalib-v0": {"max_episode_steps": 1600},
-    # ActiveSLAM-v1 runs the EKF-SLAM with the Gaussian-sum inverse-depth prior and the divided-difference bearing
-    # update: of the filters measured, its pose NEES is inside the band at the most steps at the default noise
-    # (76 / 60 / 61 % under go-to-goal / dwa / active-slam, against 40 / 10 / 83 % for dd-ekf and 9 / 8 / 65 % for
-    # v0's ekf; docs/maths.md#ekf-slam-consistency), though not yet at 80 % under every planner and noise
-    "vsenvs/ActiveSLAM-v0": {"slam_filter": "gs-dd-ekf"},
+    # ActiveSLAM-v1 runs the Gaussian-sum EKF-SLAM over the whole state with the divided-difference bearing update:
+    # of the filters measured, its pose NEES is inside the band at the most steps (at the default noise 96 / 72 /
+    # 95 % under go-to-goal / dwa / active-slam, against 76 / 60 / 61 % for gs-dd-ekf and 9 / 8 / 65 % for v0's
+    # ekf; at >= 80 % in 7 of the 9 settings of docs/maths.md#ekf-slam-consistency, not yet under dwa at the
+    # default and twice the odometry noise), at about 6 times gs-dd-ekf's cost per step
+    "vsenvs/ActiveSLAM-v0": {"slam_filter": "gsf-dd-ekf"},
 }
 
 ENVS: tuple[EnvSpec, ...] = _V0 + tuple(_v1(spec, **_V1_CHANGES.get(spec.id, {})) for spec in _V0)

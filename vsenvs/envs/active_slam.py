@@ -293,9 +293,8 @@ class ActiveSLAMEnv(SimulationLifecycle, AgentEstimation, gym.Env):
       term ``B = c (T + 1)`` on the step that ends in success (T = 300 steps, the registered time limit), and a
       collision charged as in v0. Every other step returns a reward in ``[-c, 0]``, so a success returns at least ``B
       - c k >= c > 0`` and any other episode at most 0. ``ActiveSLAM-v1`` is registered with
-      ``slam_filter="gs-dd-ekf"``, the filter whose pose NEES was inside its band at the most steps at the default
-      noise when v1 was registered (``"gsf-dd-ekf"``, added since, measures better:
-      docs/maths.md#ekf-slam-consistency), and ``renderer="raycast"``.
+      ``slam_filter="gsf-dd-ekf"``, the filter whose pose NEES is inside its band at the most steps (at >= 80 % of
+      them in 7 of the 9 settings measured, docs/maths.md#ekf-slam-consistency), and ``renderer="raycast"``.
     * v0: initial version.
     """
 
