@@ -181,6 +181,23 @@ def _vector_runner(make: Callable[[], Any], steps: int, seed: int) -> Callable[[
     return run
 
 
+def _learn_timer(model: Any, steps: int, threads: int) -> Callable[[], dict[str, float]]:
+    """A call that trains ``model`` for ``steps`` more env steps on one torch thread (``threads`` restored after) and
+    returns its rate, ``{"rate": steps/s}``."""
+    import torch
+
+    def run() -> dict[str, float]:
+        torch.set_num_threads(1)
+        try:
+            before, t0 = model.num_timesteps, time.perf_counter()
+            model.learn(steps, reset_num_timesteps=False)
+            return {"rate": (model.num_timesteps - before) / (time.perf_counter() - t0)}
+        finally:
+            torch.set_num_threads(threads)
+
+    return run
+
+
 def _train_runner(env_id: str, vec_env: str, n_envs: int, steps: int, seed: int) -> Callable[[], dict[str, float]]:
     """PPO as ``train.py --vec-env <vec_env>`` builds it (robot=free), ``steps`` env steps of ``learn`` per call."""
     import torch
@@ -200,16 +217,7 @@ def _train_runner(env_id: str, vec_env: str, n_envs: int, steps: int, seed: int)
     finally:
         torch.set_num_threads(threads)
 
-    def run() -> dict[str, float]:
-        torch.set_num_threads(1)
-        try:
-            before, t0 = model.num_timesteps, time.perf_counter()
-            model.learn(steps, reset_num_timesteps=False)
-            return {"rate": (model.num_timesteps - before) / (time.perf_counter() - t0)}
-        finally:
-            torch.set_num_threads(threads)
-
-    return run
+    return _learn_timer(model, steps, threads)
 
 
 def _learner_runner(env_id: str, algo: str, backend: str, steps: int, seed: int) -> Callable[[], dict[str, float]]:
@@ -235,16 +243,7 @@ def _learner_runner(env_id: str, algo: str, backend: str, steps: int, seed: int)
     finally:
         torch.set_num_threads(threads)
 
-    def run() -> dict[str, float]:
-        torch.set_num_threads(1)
-        try:
-            before, t0 = model.num_timesteps, time.perf_counter()
-            model.learn(steps, reset_num_timesteps=False)
-            return {"rate": (model.num_timesteps - before) / (time.perf_counter() - t0)}
-        finally:
-            torch.set_num_threads(threads)
-
-    return run
+    return _learn_timer(model, steps, threads)
 
 
 def _time_dense_observer(width: int, height: int, calls: int) -> np.ndarray:
