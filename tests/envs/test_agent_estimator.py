@@ -14,6 +14,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import vsenvs  # noqa: F401  (registers the ids)
 from baselines import make_baseline
@@ -214,3 +216,42 @@ def test_an_off_policy_learner_trains_with_prediction(tmp_path) -> None:
                              out=str(tmp_path / "run"), eval_episodes=1, baselines=[], progress_bar=False))
     assert result.model.num_timesteps == 200
     assert result.model.action_space.shape == (7,)  # the twist (6) then 1/R (1)
+
+
+# ---------------------------------------------------------------------- property
+
+_PROPERTY_ENVS = {}
+
+
+def _property_env(env_id: str) -> gym.Env:
+    if env_id not in _PROPERTY_ENVS:
+        kwargs = {"robot": "free"} if "free" in env_spec(env_id).robots else {}
+        _PROPERTY_ENVS[env_id] = gym.make(env_id, estimator="agent", **kwargs)
+    return _PROPERTY_ENVS[env_id]
+
+
+@settings(deadline=None)
+@given(env_id=st.sampled_from([i for i in AGENT_IDS if i != "vsenvs/DenseDepth-v0"]),
+       seed=st.integers(0, 2**16), steps=st.integers(1, 6), data=st.data())
+def test_any_prediction_is_scored_by_the_loss_and_the_reward_is_base_minus_loss(env_id, seed, steps, data) -> None:
+    """Random motions and predictions anywhere in the prediction space: the step's loss is loss_fn of its prediction
+    and target, the reward is base_reward - loss, and the estimation error is the loss's metric."""
+    env = _property_env(env_id)
+    space = env.unwrapped.action_space
+    _, info = env.reset(seed=seed)
+    for _ in range(steps):
+        motion = np.asarray(data.draw(st.lists(st.floats(-1, 1), min_size=space["action"].shape[0],
+                                               max_size=space["action"].shape[0])), dtype=np.float32)
+        low, high = space["prediction"].low, space["prediction"].high
+        z = np.asarray(data.draw(st.lists(st.floats(0, 1), min_size=low.size, max_size=low.size)))
+        prediction = (low + z * (high - low)).astype(np.float32)
+        _, reward, terminated, truncated, info = env.step({"action": motion, "prediction": prediction})
+        target = info["prediction"]["target"]
+        loss = float(env.unwrapped.loss_fn(prediction, target))
+        assert float(info["prediction"]["loss"]) == pytest.approx(loss, rel=1e-5, abs=1e-6)
+        assert reward == pytest.approx(info["base_reward"] - float(info["prediction"]["loss"]), abs=1e-5)
+        assert float(info["prediction"]["metrics"]["estimation_error"]) == pytest.approx(
+            info["estimation_error"], rel=1e-6)
+        np.testing.assert_array_equal(info["estimate"], prediction.astype(np.float64))
+        if terminated or truncated:
+            break
