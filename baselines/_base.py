@@ -3,7 +3,9 @@ checks, reading ``info`` and turning a camera twist into an action.
 
 A baseline computes a camera twist ``u = (v, w)`` (camera frame, linear first, m/s and rad/s) from the step's
 ``info``; :meth:`BaselinePolicy.predict` saturates it uniformly to the environment's bounds
-(:func:`baselines.laws.saturate_twist`) and maps it with ``env.unwrapped.twist_to_action``.
+(:func:`baselines.laws.saturate_twist`) and maps it with ``env.unwrapped.twist_to_action``. On an eye-to-hand
+environment (kind ``"eye-to-hand"``: a fixed camera, the action an end-effector twist) the camera twist is first
+mapped to the end-effector twist ``-cVe^-1 u`` (:func:`baselines.laws.eye_to_hand_twist`, ``info["cVe"]``).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from baselines.laws import saturate_twist
+from baselines.laws import eye_to_hand_twist, saturate_twist
 from baselines.spec import format_spec
 from vsenvs._checks import check_choice
 from vsenvs.registry import ids_of_kind
@@ -107,6 +109,9 @@ class BaselinePolicy:
         self._flat = _flat_wrapper(env)
         self._dict_action = self._flat is None and predicts(env)
         self.kwargs = dict(kwargs)
+        #: the environment's camera is fixed and observes the end effector (kind "eye-to-hand"): :meth:`action` maps
+        #: the law's camera twist to the end-effector twist (:func:`baselines.laws.eye_to_hand_twist`)
+        self._eye_to_hand = family in {family_of_id(e) for e in ids_of_kind("eye-to-hand")}
         self.oracle = False
         self._last_time: float | None = None
 
@@ -205,6 +210,8 @@ class BaselinePolicy:
         if u.shape != (6,) or not np.all(np.isfinite(u)):
             raise ValueError(f"baseline {self.spec!r}: its law returned {u.tolist() if u.size <= 12 else u.shape} "
                              f"at t = {info.get('time')}; a twist must be a finite (6,) vector (v, w)")
+        if self._eye_to_hand:  # the action is the end-effector twist (docs/maths.md#eye-to-hand)
+            u = eye_to_hand_twist(self._read(info, "cVe", (6, 6)), u)
         u = saturate_twist(u, self.base.max_linear_velocity, self.base.max_angular_velocity)
         return self.base.twist_to_action(u)
 

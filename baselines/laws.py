@@ -18,7 +18,9 @@ of docs/maths.md:
 * docs/maths.md#moving-target: target tracking, the PI law (:func:`integral_update`, :func:`pi_velocity`) and the
   feed-forward law (:func:`feedforward_velocity`) on the target's image velocity estimated by a constant-velocity
   Kalman filter (:func:`cv_kalman_init`, :func:`cv_kalman_predict`, :func:`cv_kalman_update`) or given by the true
-  target velocity (:func:`target_image_velocity`).
+  target velocity (:func:`target_image_velocity`);
+* docs/maths.md#eye-to-hand: a fixed camera observing the end effector, the law's camera twist mapped to the
+  end-effector twist with the eye-to-hand sign (:func:`eye_to_hand_twist`).
 
 Every function validates its input and raises ``ValueError`` naming the argument.
 """
@@ -76,6 +78,7 @@ __all__ = [
     "cv_kalman_init",
     "cv_kalman_predict",
     "cv_kalman_update",
+    "eye_to_hand_twist",
 ]
 
 PINV_THRESHOLD = 1e-6
@@ -235,6 +238,28 @@ def ibvs_velocity(L: np.ndarray, e: np.ndarray, gain: float | Sequence[float] | 
     e1 = pinv(L, threshold) @ e
     x = float(np.max(np.abs(e1))) if e1.size else 0.0
     return -lam(x) * e1
+
+
+def eye_to_hand_twist(cVe: np.ndarray, u_c: np.ndarray) -> np.ndarray:
+    """The end-effector twist ``u_e = -cVe^-1 u_c`` (frame e) that moves features attached to the end effector, seen by
+    a fixed camera, as the camera twist ``u_c`` (camera frame) of an eye-in-hand law would move a static target.
+
+    With ``ds/dt = -L cVe u_e`` (:func:`vsenvs.features.eye_to_hand_jacobian`), ``u_e = -cVe^-1 u_c`` gives
+    ``ds/dt = L u_c``: the eye-in-hand law's closed loop. For IBVS with an L of full column rank it equals
+    ``-lambda L_e^+ e`` with ``L_e = -L cVe`` (``(L cVe)^+ = cVe^-1 L^+``; Chaumette & Hutchinson 2007, ViSP
+    ``vpServo::EYETOHAND_L_cVe_eJe``; docs/maths.md#eye-to-hand). The eye-in-hand sign, ``+cVe^-1 u_c``, turns
+    ``e_dot = -lambda e`` into ``e_dot = +lambda e``: the error grows.
+
+    Args:
+        cVe: (6, 6) twist transform from the end-effector frame e to the fixed camera frame.
+        u_c: (6,) the camera twist of the eye-in-hand law (m/s, rad/s; camera frame, linear first).
+
+    Returns:
+        (6,) the end-effector twist (m/s, rad/s; frame e, linear first).
+    """
+    cVe = as_array("cVe", cVe, (6, 6))
+    u_c = as_array("u_c", u_c, (6,))
+    return -np.linalg.solve(cVe, u_c)
 
 
 def saturation_scale(u: np.ndarray, max_linear: float, max_angular: float) -> float:

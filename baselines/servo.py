@@ -116,7 +116,7 @@ class IBVSPolicy(BaselinePolicy):
     """
 
     name = "ibvs"
-    kinds = ("reach",)
+    kinds = ("reach", "eye-to-hand")
 
     def __init__(self, env: Any, interaction: str = "current", depth: str | None = None,
                  gain: float | Sequence[float] = 1.0, constant_depth: float | None = None) -> None:
@@ -238,7 +238,7 @@ class PBVSPolicy(PoseSource, BaselinePolicy):
     """
 
     name = "pbvs"
-    kinds = ("reach", "photometric")
+    kinds = ("reach", "photometric", "eye-to-hand")
 
     def __init__(self, env: Any, pose: str = "true", gain: float | Sequence[float] = 1.0, form: str = "cdtc") -> None:
         super().__init__(env, **self.non_default(locals()))

@@ -27,7 +27,7 @@ CONTROL_MODES: tuple[str, ...] = ("kinematic", "dynamic")
 
 #: Kinds of environment; a baseline declares the kinds it applies to (``BaselinePolicy.kinds``).
 KINDS: tuple[str, ...] = ("estimation", "reach", "visual-inertial", "mobile-servo", "dense", "slam",
-                         "photometric")
+                         "photometric", "eye-to-hand")
 #: The versions of every environment: 0, the original rewards; 1, the success-aligned rewards (``docs/environments.md``,
 #: "v1 rewards"). The environment's ``version`` argument selects one; the ``-vN`` id registers it.
 VERSIONS: tuple[int, ...] = (0, 1)
@@ -113,6 +113,12 @@ _V0: tuple[EnvSpec, ...] = (
             ("ibvs:interaction=current,depth=true", "ibvs-pi:depth=true", "ibvs-feedforward:depth=true",
              "ibvs-feedforward:depth=true,velocity=true", "ibvs:interaction=current,depth=estimated"),
             hyperparams="vsenvs/IBVSReach-v0", estimated="1/Z of the 4 points (the observer assumes a static target)"),
+    # a fixed camera observing the hand: the action is the end-effector twist, the laws map their camera twist with
+    # the eye-to-hand sign (baselines/_base.py, docs/maths.md#eye-to-hand)
+    EnvSpec("vsenvs/EyeToHandReach-v0", "vsenvs.envs.eye_to_hand:EyeToHandReachEnv", 250, "eye-to-hand",
+            ("ibvs:interaction=current,depth=estimated", "ibvs:interaction=desired",
+             "ibvs:interaction=current,depth=true", "pbvs:pose=estimated", "pbvs:pose=true"),
+            hyperparams="vsenvs/IBVSReach-v0", estimated="1/Z of the 4 marker points"),
     EnvSpec("vsenvs/VisualInertialCalib-v0", "vsenvs.envs.visual_inertial:VisualInertialCalibEnv", 800,
             "visual-inertial", ("vi-excitation", "random"),
             estimated="gyro and accelerometer biases, camera-to-IMU rotation"),

@@ -219,9 +219,14 @@ class IBVSReachEnv(PointDepthEnv):
                                  "inside the image and a reachable goal in 1000 draws") from exc
         self._check_in_front("cMo", cMo, options)
         self._wMo, self._wP, self.desired_features, self.desired_depths = target_geometry(
-            self.camera, self.robot.camera_pose(), cMo, self.cdMo, self.model_points)
+            self.camera, self._camera_pose_at_start(cMo), cMo, self.cdMo, self.model_points)
         self.sim.add_points("points", self._wP, radius=self.marker_radius, rgba=self.marker_rgba)
         self._options = options
+
+    def _camera_pose_at_start(self, cMo: np.ndarray) -> np.ndarray:
+        """The camera pose wMc (4, 4) of the episode's start, where the target is placed at ``cMo``: the pose of the
+        camera the robot carries (an eye-to-hand environment places its fixed camera from cMo instead)."""
+        return self.robot.camera_pose()
 
     @staticmethod
     def initial_chi(rng: np.random.Generator, chi: np.ndarray) -> np.ndarray:

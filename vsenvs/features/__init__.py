@@ -34,7 +34,7 @@ from vsenvs.features.hybrid import (
     hybrid_interaction,
     log_depth_interaction,
 )
-from vsenvs.features.jacobian import feature_jacobian
+from vsenvs.features.jacobian import eye_to_hand_jacobian, feature_jacobian
 from vsenvs.features.line import (
     FeatureLines,
     ImageLine,
@@ -109,6 +109,7 @@ __all__ = [
     "ellipse_features",
     "ellipse_from_conic",
     "ellipse_interaction",
+    "eye_to_hand_jacobian",
     "feature_jacobian",
     "hybrid_features",
     "hybrid_interaction",
