@@ -25,7 +25,8 @@ default:
   policy_kwargs:
     net_arch: [64, 64]
 
-# One entry per environment (the key of vsenvs.registry: the v0 id; IBVSTrack and the -v1 ids read their v0 entry).
+# One entry per environment (the key of vsenvs.registry: the v0 id; IBVSTrack and EyeToHandReach read IBVSReach's,
+# the -v1 ids their v0 entry).
 # Only the budgets differ so far, nothing is tuned per environment: 50,000 steps take 2 (TD3) to 14 (CrossQ) minutes
 # of one core at the torch rates measured in these files (about half with jax); 10,000 for the two environments that
 # render an image every step (DenseDepth, PhotometricServo). They make a run usable, not a learner at its best.

@@ -163,8 +163,8 @@ def test_config_file_grid(tmp_path):
     pairs = {(t.env_id, t.algo) for t in plan.trials}
     from vsenvs.registry import ids_of_version
 
-    # the eleven v0 environments of the committed run (every v0 id but the later IBVSTrack-v0)
-    assert {e for e, _ in pairs} == set(ids_of_version(0)) - {"vsenvs/IBVSTrack-v0"}
+    # the eleven v0 environments of the committed run (every v0 id but the later IBVSTrack-v0 and EyeToHandReach-v0)
+    assert {e for e, _ in pairs} == set(ids_of_version(0)) - {"vsenvs/IBVSTrack-v0", "vsenvs/EyeToHandReach-v0"}
     assert {p for p in pairs if p[1] != "ppo"} == {("vsenvs/IBVSReach-v0", "ppo+pbvs:pose=estimated"),
                                                    ("vsenvs/ActiveIBVS-v0", "ppo+ibvs-active")}
     assert sorted({t.seed for t in plan.trials}) == [0, 1, 2]

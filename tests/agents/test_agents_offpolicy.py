@@ -22,7 +22,7 @@ TINY = {"learning_starts": 50, "batch_size": 32, "buffer_size": 2000, "policy_kw
 STEPS = 200
 
 V0_IDS = ids_of_version(0)
-#: The hyperparameter keys of the v0 ids (IBVSTrack-v0 reads IBVSReach-v0's entry).
+#: The hyperparameter keys of the v0 ids (IBVSTrack-v0 and EyeToHandReach-v0 read IBVSReach-v0's entry).
 V0_KEYS = sorted({env_spec(e).hyperparams for e in V0_IDS})
 
 #: The default run trains each off-policy algorithm on one cheap environment (all four differ); the other pairs,

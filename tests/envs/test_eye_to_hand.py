@@ -12,9 +12,9 @@ import pytest
 import vsenvs  # noqa: F401  (registers the ids)
 from baselines import make_baseline
 from baselines.laws import eye_to_hand_twist, pinv, saturate_twist
+from vsenvs.envs.ibvs_reach import DEFAULT_CDMO
 from vsenvs.features import eye_to_hand_jacobian, feature_jacobian, point_interaction
 from vsenvs.geometry import exp_so3
-from vsenvs.envs.ibvs_reach import DEFAULT_CDMO
 
 ENV_ID = "vsenvs/EyeToHandReach-v0"
 

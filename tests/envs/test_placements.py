@@ -179,6 +179,7 @@ MAKERS: dict[str, Callable] = {
     "vsenvs/IBVSReach-v0": reach,
     "vsenvs/ActiveIBVS-v0": reach,
     "vsenvs/IBVSTrack-v0": reach,  # its motion options: tests/envs/test_ibvs_track.py
+    "vsenvs/EyeToHandReach-v0": reach,  # cMo places the fixed camera; the same checks of the marker's pose
     "vsenvs/VisualInertialCalib-v0": visual_inertial,
     "vsenvs/MobileServo-v0": mobile_servo,
     "vsenvs/DenseDepth-v0": dense,

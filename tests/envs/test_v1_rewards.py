@@ -29,11 +29,12 @@ LAW = {"PointDepth": "active-sfm", "SphereRadius": "active-sfm", "CylinderRadius
        "PlaneStructure": "active-sfm", "IBVSReach": "pbvs:pose=estimated", "ActiveIBVS": "ibvs-active",
        "VisualInertialCalib": "vi-excitation", "MobileServo": "mobile-ibvs:depth=true", "DenseDepth": "active-dense",
        "ActiveSLAM": "go-to-goal", "PhotometricServo": "photometric-vs",
-       "IBVSTrack": "ibvs-feedforward:depth=true,velocity=true"}
+       "IBVSTrack": "ibvs-feedforward:depth=true,velocity=true", "EyeToHandReach": "pbvs:pose=estimated"}
 
 #: How far an episode is from success, in tolerances (< 1 on every condition the success needs: success once held).
 PROGRESS: dict[str, Callable[[Any, dict], float]] = {
     "reach": lambda env, info: info["task_error"] / env.task_tolerance,
+    "eye-to-hand": lambda env, info: info["task_error"] / env.task_tolerance,
     "mobile-servo": lambda env, info: info["task_error"] / env.task_tolerance,
     "slam": lambda env, info: info["task_error"] / env.goal_tolerance,
     "photometric": lambda env, info: max(info["pose_error"][0] / env.success_translation,
@@ -72,8 +73,8 @@ class Detuned:
 
 
 class LoseTarget:
-    """Turns the camera (or the base) away from the target at full rate; on ActiveSLAM drives into the nearest
-    post instead (its failure is a collision)."""
+    """Turns the camera (or the base) away from the target at full rate (on EyeToHandReach moves the marker out of
+    the fixed camera's view); on ActiveSLAM drives into the nearest post instead (its failure is a collision)."""
 
     def __init__(self, env: Any) -> None:
         self.env = env
@@ -84,6 +85,8 @@ class LoseTarget:
     def predict(self, obs: Any, info: dict) -> tuple[np.ndarray, None]:
         env = self.env.unwrapped
         n = self.env.action_space.shape[0]
+        if n == 6 and env_spec(self.env.spec.id).kind == "eye-to-hand":  # the marker, not the camera, moves
+            return np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32), None
         if n == 6:
             return np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0], dtype=np.float32), None
         if env_spec(self.env.spec.id).kind != "slam":

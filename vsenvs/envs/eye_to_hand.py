@@ -35,8 +35,9 @@ MARKER_HOME_POSE = PandaKinematics(HAND_M_MARKER).camera_pose(PANDA_HOME_Q)
 
 
 class EyeToHandReachEnv(IBVSReachEnv):
-    """Eye-to-hand visual servoing: a fixed camera observes 4 points on the end effector; bring their images to the
-    desired image positions by moving the end effector.
+    """A fixed camera observes 4 points on the Panda's hand; move the hand to bring their images to the desired ones.
+
+    Eye-to-hand visual servoing (the camera does not move; the end effector carries the target).
 
     ## Description
 
