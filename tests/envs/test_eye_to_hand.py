@@ -115,6 +115,33 @@ def test_ibvs_diverges_with_the_eye_in_hand_sign(robot: str) -> None:
     assert abs(rate - expected) < 0.05 * abs(expected), (rate, expected)
 
 
+def test_ibvs_succeeds_from_the_default_starts_of_the_free_marker() -> None:
+    """The environment's own starts (rotations up to 30 degrees): IBVS with the true depths reaches the goal from
+    each of 10 seeded starts, and with the eye-in-hand sign from none (the marker is lost, or the error has more than
+    doubled at the time limit: the marker recedes from the camera and its image shrinks towards the centre)."""
+    env = gym.make(ENV_ID, robot="free")
+    base = env.unwrapped
+    policy = make_baseline("ibvs:interaction=current,depth=true", env)
+    for seed in range(10):
+        obs, info = env.reset(seed=seed)
+        e0 = info["task_error"]
+        for _ in range(250):
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs, info=info)[0])
+            if terminated or truncated:
+                break
+        assert info["is_success"], seed
+        obs, info = env.reset(seed=seed)
+        for _ in range(250):
+            u_e = eye_to_hand_twist(info["cVe"], -policy.twist(info))  # +cVe^-1 u_c: the eye-in-hand sign
+            a = base.twist_to_action(saturate_twist(u_e, base.max_linear_velocity, base.max_angular_velocity))
+            obs, _, terminated, truncated, info = env.step(a)
+            if terminated or truncated:
+                break
+        assert not info["is_success"], seed
+        assert not info["visible"] or info["task_error"] > 2.0 * e0, (seed, e0, info["task_error"])
+    env.close()
+
+
 def test_pbvs_reaches_the_goal_with_the_eye_to_hand_sign() -> None:
     env = gym.make(ENV_ID, robot="free")
     policy = make_baseline("pbvs:pose=estimated", env)

@@ -92,6 +92,9 @@ class EyeToHandReachEnv(IBVSReachEnv):
     ## Episode end
 
     Success: ``||s - s*|| < 0.005`` for 0.2 s. Failure: a point leaves the image. Truncation: 250 steps (10 s).
+    Measured on 100 seeded starts (Panda): ``ibvs`` with the observer's depths succeeds in 95 %, with the true depths,
+    the desired L and ``pbvs`` in 100 %; against the initial rotation, IBVS with the current L and PBVS converge from
+    every start up to 90 degrees (docs/baselines.md, "Eye-to-hand").
 
     ## Arguments
 
