@@ -13,14 +13,15 @@ action, _ = policy.predict(obs, info=info)
 Baselines (name: law; environments; when it is an oracle):
 
 * ``ibvs``: ``u = -lambda L^+ e`` with L(s), L(s*) or their mean, depths estimated / true / desired / constant;
-  IBVSReach, ActiveIBVS; oracle with ``depth="true"``.
+  IBVSReach, ActiveIBVS, and EyeToHandReach (the camera twist mapped to the end-effector twist ``-cVe^-1 u``);
+  oracle with ``depth="true"``.
 * ``ibvs-pi``: ``u = -lambda L^+ e - L^+ I_k``, ``I_{k+1} = I_k + mu e_k`` (zero steady-state error at a constant
   target velocity); the reach environments (IBVSTrack); oracle with ``depth="true"``.
 * ``ibvs-feedforward``: ``u = -lambda L^+ e - L^+ de/dt-hat``, ``de/dt-hat`` from a constant-velocity Kalman filter of
   the error or the true target velocity; the reach environments (IBVSTrack); oracle with ``depth="true"`` or
   ``velocity=true``.
-* ``pbvs``: theta-u + translation from the true pose or ``cv2.solvePnP``; IBVSReach, ActiveIBVS (and
-  PhotometricServo, true pose only); oracle with ``pose="true"`` (the default).
+* ``pbvs``: theta-u + translation from the true pose or ``cv2.solvePnP``; IBVSReach, ActiveIBVS, EyeToHandReach (as
+  ``ibvs``, on the marker's pose) (and PhotometricServo, true pose only); oracle with ``pose="true"`` (the default).
 * ``hybrid-vs``: 2 1/2 D visual servoing, ``u = -lambda L^-1 e`` on s = (x, y, log Z, theta u) of the target's
   centroid (``scheme="2.5d"``) or s = (c*tc, x, y, theta u_z) (``scheme="ctc"``), pose from ``cv2.solvePnP`` and
   depth from the observer, or the true pose; IBVSReach, ActiveIBVS; oracle with ``pose="true"``.
