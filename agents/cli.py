@@ -25,6 +25,9 @@ Subcommands:
   (:mod:`agents.estimator_eval`).
 * ``vsenvs benchmark ...``: the suite benchmark, environment x algorithm x seed against the baselines, serially or
   on Ray (:mod:`agents.benchmark`; see ``vsenvs benchmark --help``).
+* ``vsenvs tune --env ID --algo A --trials N --timesteps T --workers K --out DIR [--space FILE] [--resume]``: a
+  hyperparameter search with Optuna whose trials are benchmark trials, serially or on Ray, resumable
+  (:mod:`agents.tune`; see ``vsenvs tune --help``).
 """
 
 from __future__ import annotations
@@ -236,6 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "motions (see vsenvs eval-estimator --help)", add_help=False)
     sub.add_parser("benchmark", help="the suite benchmark: env x algo x seed trials against the baselines, serially "
                    "or on Ray, with rliable statistics (see vsenvs benchmark --help)", add_help=False)
+    sub.add_parser("tune", help="hyperparameter search with Optuna (TPE, median pruner), serially or on Ray, "
+                   "resumable (see vsenvs tune --help)", add_help=False)
     return parser
 
 
@@ -260,6 +265,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from agents.benchmark import main as benchmark_main
 
         return benchmark_main(argv[1:])
+    if argv[:1] == ["tune"]:
+        from agents.tune import main as tune_main
+
+        return tune_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = argv

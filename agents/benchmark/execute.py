@@ -49,7 +49,7 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -66,7 +66,7 @@ from agents.benchmark.plan import (
 )
 from agents.train import EPISODE_LOG, TrainArgs, list_checkpoints
 
-__all__ = ["curve_checkpoints", "run_trial", "run_baselines", "run_tasks"]
+__all__ = ["curve_checkpoints", "run_trial", "run_baselines", "run_tasks", "ray_session"]
 
 
 def _atomic_json(path: Path, data: Any) -> None:
@@ -186,9 +186,11 @@ def trial_settings(task: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def run_trial(task: Mapping[str, Any]) -> dict[str, Any]:
+def run_trial(task: Mapping[str, Any], callbacks: Sequence[Any] = ()) -> dict[str, Any]:
     """Train and evaluate one trial (``task``: ``out``, ``env_id``, ``algo``, ``seed``, ``timesteps``, ``episodes``,
     ``eval_seed``, ``env_kwargs``, ``hyperparams``) and write its marker; returns the marker's content.
+    ``callbacks``: extra stable-baselines3 callbacks of the training (``vsenvs tune``'s pruning report); one that
+    stops training early leaves ``trained_timesteps`` below ``timesteps`` in the marker.
 
     A folder left by an interrupted attempt (no marker) is removed first: the trial restarts from step 0, so its
     result is that of an uninterrupted run.
@@ -210,7 +212,7 @@ def run_trial(task: Mapping[str, Any]) -> dict[str, Any]:
                      eval_episodes=int(task["episodes"]), eval_seed=int(task["eval_seed"]), baselines=[],
                      progress_bar=False, torch_threads=1, vec_env=task.get("vec_env", "dummy"),
                      checkpoint_freq=max(budget // points, 1) if points else max(budget // 4, 1))
-    result = train(args, callbacks=[_initial_checkpoint(folder / "checkpoints")] if points else [],
+    result = train(args, callbacks=[*([_initial_checkpoint(folder / "checkpoints")] if points else []), *callbacks],
                    command=task.get("command", "vsenvs benchmark"))
     results = load_results(result.report_dir)
     curve_started = time.time()
@@ -363,23 +365,36 @@ def _ray_execute(task: Mapping[str, Any]) -> dict[str, Any]:
     return _execute(task)
 
 
-def _run_on_ray(todo: list[dict[str, Any]], plan: BenchmarkPlan, progress: _Progress,
-                on_result: Callable[[dict[str, Any], dict[str, Any]], None]) -> None:
+@contextlib.contextmanager
+def ray_session(workers: int, address: str | None) -> Iterator[int]:
+    """Ray for the duration of the block (module docstring): a local instance of ``workers`` CPUs started here (and
+    shut down at the end), or the cluster at ``address`` joined; yields how many one-CPU tasks to keep in flight
+    (``workers``, or the cluster's CPUs if more). A Ray already initialised in this process is used as it is."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
 
     started_here = False
     if not ray.is_initialized():
-        if plan.address:
-            ray.init(address=plan.address, log_to_driver=False)
+        if address:
+            ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=plan.workers, include_dashboard=False, log_to_driver=False)
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started_here = True
     try:
+        yield workers if not address else max(workers, int(ray.cluster_resources().get("CPU", 1)))
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _run_on_ray(todo: list[dict[str, Any]], plan: BenchmarkPlan, progress: _Progress,
+                on_result: Callable[[dict[str, Any], dict[str, Any]], None]) -> None:
+    import ray
+
+    with ray_session(plan.workers, plan.address) as limit:
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)
         in_flight = {}
         queue = list(todo)
-        limit = plan.workers if not plan.address else max(plan.workers, int(ray.cluster_resources().get("CPU", 1)))
         while queue or in_flight:
             while queue and len(in_flight) < limit:
                 task = queue.pop(0)
@@ -390,9 +405,6 @@ def _run_on_ray(todo: list[dict[str, Any]], plan: BenchmarkPlan, progress: _Prog
                 ready, _ = ray.wait(list(in_flight), num_returns=1, timeout=1.0)
             task = in_flight.pop(ready[0])
             on_result(task, ray.get(ready[0]))
-    finally:
-        if started_here:
-            ray.shutdown()
 
 
 def run_tasks(plan: BenchmarkPlan, progress: bool = True) -> tuple[dict[str, dict[str, Any]], int, float]:
