@@ -7,10 +7,13 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shlex
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -199,27 +202,37 @@ def test_killed_after_its_first_trial_and_resumed_equals_an_uninterrupted_search
     assert (out / "best.yml").read_text() == (serial_two / "best.yml").read_text()
 
 
+@requires_netns
+def test_two_workers_on_a_local_ray_equal_the_serial_search(tmp_path, serial_two):
+    """2 workers on a local Ray inside a loopback-only namespace write the serial search's table (the trials before
+    the N_STARTUP_TRIALS-th are drawn at random, whatever the order in which trials finish), each trial in a Ray
+    worker of its own."""
+    out = tmp_path / "ray"
+    done = run_isolated(["python", "-m", "agents.cli", *_cli_args(out, _space(tmp_path)), "--workers", "2"],
+                        home=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert _table(out) == _table(serial_two)
+    assert (out / "best.yml").read_text() == (serial_two / "best.yml").read_text()
+    nodes = [json.loads((out / f"trials/trial_{n:04d}/trial.json").read_text())["node"] for n in (0, 1)]
+    assert len({n["pid"] for n in nodes}) == 2 and "local" not in {n["node_id"] for n in nodes}
+
+
 @pytest.mark.slow
 @requires_netns
 def test_two_workers_on_a_local_ray_killed_and_resumed_equal_the_serial_search(tmp_path, serial_two):
-    """2 workers on a local Ray inside a loopback-only namespace: the table of an uninterrupted search, and of one
-    killed after its first finished trial and resumed (on Ray again), equal the serial search's (the trials before
-    the N_STARTUP_TRIALS-th are drawn at random, whatever the order in which trials finish)."""
+    """2 workers on a local Ray inside a loopback-only namespace, killed (the whole session: driver and Ray) after
+    its first finished trial and resumed on Ray: the table of the serial search."""
     space = _space(tmp_path)
-    out = tmp_path / "ray"
-    done = run_isolated(["python", "-m", "agents.cli", *_cli_args(out, space), "--workers", "2"], home=tmp_path)
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert _table(out) == _table(serial_two)
-    nodes = {json.loads((out / f"trials/trial_{n:04d}/trial.json").read_text())["node"]["pid"] for n in (0, 1)}
-    assert len(nodes) == 2  # two Ray workers at once
-
     killed = tmp_path / "ray_killed"
-    ray_tmp = tmp_path / "rt"
-    ray_tmp.mkdir()
-    env = {**os.environ, "HOME": str(tmp_path), "RAY_TMPDIR": str(ray_tmp), "PYTHONPATH": str(ROOT),
+    ray_tmp = tempfile.mkdtemp(prefix="ray")  # short: Ray's socket paths must stay under 107 characters
+    env = {**os.environ, "HOME": str(tmp_path), "RAY_TMPDIR": ray_tmp, "PYTHONPATH": str(ROOT),
            "RAY_USAGE_STATS_ENABLED": "0"}
-    cmd = " ".join([sys.executable, "-m", "agents.cli", *_cli_args(killed, space, trials=3), "--workers", "2"])
-    _kill_after_first_trial(["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {cmd}"], killed, env=env)
+    cmd = shlex.join([sys.executable, "-m", "agents.cli", *_cli_args(killed, space, trials=3), "--workers", "2"])
+    try:
+        _kill_after_first_trial(["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {cmd}"], killed, env=env)
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)
+    assert [r[1] for r in _table(killed)[1:]].count("COMPLETE") == 1
     done = run_isolated(["python", "-m", "agents.cli", *_cli_args(killed, space, trials=2), "--workers", "2",
                          "--resume"], home=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
