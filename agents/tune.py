@@ -309,7 +309,7 @@ def _settings(args: TuneArgs, env_id: str, algo: str, timesteps: int, space: Seq
         "sampler": {"name": "TPESampler", "n_startup_trials": N_STARTUP_TRIALS, "multivariate": True,
                     "seed": "seed + trial number"},
         "pruner": {"name": "MedianPruner", "n_startup_trials": N_STARTUP_TRIALS,
-                   "n_warmup_steps": args.reports // 3}}))
+                   "n_warmup_steps": _warmup(args.reports)}}))
 
 
 def plan_tune(args: TuneArgs, command: str | None = None) -> TunePlan:
@@ -404,7 +404,12 @@ def _quiet_optuna() -> None:
 def _pruner(reports: int) -> Any:
     import optuna
 
-    return optuna.pruners.MedianPruner(n_startup_trials=N_STARTUP_TRIALS, n_warmup_steps=reports // 3)
+    return optuna.pruners.MedianPruner(n_startup_trials=N_STARTUP_TRIALS, n_warmup_steps=_warmup(reports))
+
+
+def _warmup(reports: int) -> int:
+    """The median pruner's ``n_warmup_steps``: reports k <= reports / 3 (the first third of training) never prune."""
+    return reports // 3 + 1
 
 
 def _report_callback(storage: str, trial_id: int, timesteps: int, reports: int) -> Any:

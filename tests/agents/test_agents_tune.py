@@ -239,3 +239,34 @@ def test_two_workers_on_a_local_ray_killed_and_resumed_equal_the_serial_search(t
     table = _table(killed)
     # with --trials 3 the killed run may have asked a third trial; the first two equal the serial search's
     assert table[:3] == _table(serial_two)
+
+
+@pytest.mark.slow
+def test_median_pruner_decisions_recomputed_by_hand(tmp_path):
+    """8 serial trials of 1024 steps, 5 reports each: a trial is PRUNED exactly when, at a report k past the warm-up,
+    with at least N_STARTUP_TRIALS complete trials before it, its best report so far is below the median of the
+    complete earlier trials' reports at k (Optuna's median pruner), and it stops at that report."""
+    import numpy as np
+    import optuna
+
+    from agents.tune import N_STARTUP_TRIALS, STUDY_NAME, _warmup
+
+    out = tmp_path / "prune"
+    run_tune(_args(out, _space(tmp_path), trials=8, timesteps=1024), command="test")
+    trials = sorted(optuna.load_study(study_name=STUDY_NAME, storage=f"sqlite:///{out / 'study.db'}").trials,
+                    key=lambda t: t.number)
+    assert any(t.intermediate_values for t in trials)
+    for t in trials:
+        complete = [u for u in trials if u.number < t.number and u.state.name == "COMPLETE"]
+        expected, best = None, -np.inf
+        for k in sorted(t.intermediate_values):
+            best = max(best, t.intermediate_values[k])
+            others = [u.intermediate_values[k] for u in complete if k in u.intermediate_values]
+            if len(complete) >= N_STARTUP_TRIALS and k >= _warmup(5) and others and best < np.percentile(others, 50):
+                expected = k
+                break
+        assert t.state.name == ("PRUNED" if expected is not None else "COMPLETE"), t.number
+        if expected is not None:
+            assert max(t.intermediate_values) == expected  # it stopped at the report that pruned it
+            marker = json.loads((out / f"trials/trial_{t.number:04d}/trial.json").read_text())
+            assert marker["trained_timesteps"] < 1024 and t.user_attrs["objective"] == marker["mean_return"]
