@@ -29,15 +29,17 @@ episodes (stable-baselines3's episode buffer; the stochastic policy on the train
 keeps a report free). A pruned trial stops training at once and is still evaluated (its objective is recorded, its
 state is PRUNED).
 
-Determinism and resume: the study lives in an Optuna RDB storage, ``DIR/study.db`` (sqlite), and the sampler is
-seeded anew for each trial with ``seed + trial number``, so a trial's parameters are a function of the seed, its
-number and the trials finished before it was asked. Training is deterministic for a seed on one CPU type and software
-stack. Hence, with ``--workers 1``, a search killed at any point and continued with ``--resume`` reaches the trial
-table of an uninterrupted search (a trial left running by the kill is rerun from step 0 with the parameters it had
-been given, and then told). With ``--workers K > 1`` trials are asked while others run, so from the
-:data:`N_STARTUP_TRIALS`-th trial on their parameters (and the median pruner's decisions) depend on the order in which
-trials finish; the first :data:`N_STARTUP_TRIALS` trials (drawn at random, before any pruning) are the same whatever
-K, the schedule or a kill, and each trial's result given its parameters is the same on any number of workers.
+Determinism and resume: the study lives in an Optuna RDB storage, ``DIR/study.db`` (sqlite). Trial n's sample is drawn
+by a TPE sampler seeded with ``seed + n`` in an in-memory copy of the study's trials and enqueued in the storage in
+one write (Optuna's ``enqueue_trial``), so a trial's parameters are a function of the seed, its number and the trials
+before it, and a kill cannot leave a trial with half of its parameters. Training is deterministic for a seed on one
+CPU type and software stack. Hence, with ``--workers 1``, a search killed at any point and continued with ``--resume``
+reaches the trial table of an uninterrupted search (a trial left running by the kill is rerun from step 0 with the
+parameters it had been given, and then told). With ``--workers K > 1`` trials are asked while others run, so from
+trial number :data:`N_STARTUP_TRIALS` on (0-based) their parameters (and the median pruner's decisions) depend on the
+order in which trials finish; the first :data:`N_STARTUP_TRIALS` trials (drawn at random, before any pruning) are the
+same whatever K, the schedule or a kill, and each trial's result given its parameters is the same on any number of
+workers.
 
 Output (each file replaced atomically after every finished trial): ``DIR/trials.csv`` and ``DIR/trials.md`` (trial
 number, state, objective, parameters; a categorical by its name), ``DIR/best.yml`` (the best trial's hyperparameters
@@ -525,22 +527,40 @@ def _tell(plan: TunePlan, study: Any, number: int, trial_id: int, result: Mappin
     return "COMPLETE"
 
 
-def _ask(plan: TunePlan, study: Any) -> tuple[int, int, dict[str, Any]]:
-    """A new trial, its parameters drawn by a TPE sampler seeded with ``seed + trial number``."""
+def _draw(plan: TunePlan, study: Any, number: int) -> dict[str, Any]:
+    """The sample of trial ``number`` (Optuna's values: a categorical by its name), drawn by a TPE sampler seeded with
+    ``seed + number`` in an in-memory copy of the study's trials, so that nothing is written while it is drawn."""
     import optuna
 
-    number = len(study.get_trials(deepcopy=False))
-    study.sampler = optuna.samplers.TPESampler(n_startup_trials=N_STARTUP_TRIALS, multivariate=True,
-                                               seed=int(plan.args.seed) + number)
+    scratch = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(
+        n_startup_trials=N_STARTUP_TRIALS, multivariate=True, seed=int(plan.args.seed) + number))
+    scratch.add_trials([t for t in study.get_trials(deepcopy=False) if t.state.name != "WAITING"])
+    trial = scratch.ask()
+    for p in plan.space:
+        p.suggest(trial)
+    return dict(trial.params)
+
+
+def _ask(plan: TunePlan, study: Any) -> tuple[int, int, dict[str, Any]]:
+    """The next trial: its sample drawn (:func:`_draw`) and enqueued in the storage in one write (the trial's
+    ``fixed_params``), then asked; a trial enqueued by a run killed before it asked is asked as it is."""
+    from optuna.trial import TrialState
+
+    if not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        study.enqueue_trial(_draw(plan, study, len(study.get_trials(deepcopy=False))))
     trial = study.ask()
-    if trial.number != number:
-        raise RuntimeError(f"the storage gave trial number {trial.number}, expected {number}: another process writes "
-                           f"into {plan.storage}")
     sample = {p.name: p.suggest(trial) for p in plan.space}
     return trial.number, trial._trial_id, sample
 
 
-def _sample_of(plan: TunePlan, frozen: Any) -> dict[str, Any]:
+def _sample_of(plan: TunePlan, study: Any, frozen: Any) -> dict[str, Any]:
+    """The sample of a trial found running; a kill may have come before all of its parameters were set: they are set
+    now from its ``fixed_params`` (the enqueued sample)."""
+    import optuna
+
+    if set(frozen.params) != {p.name for p in plan.space}:
+        trial = optuna.trial.Trial(study, frozen._trial_id)
+        return {p.name: p.suggest(trial) for p in plan.space}
     return {p.name: p.value_of(frozen.params[p.name]) for p in plan.space}
 
 
@@ -558,10 +578,12 @@ def run_tune(args: TuneArgs, command: str | None = None) -> Any:
             _atomic_text(plan.out / "tune.yml", yaml.safe_dump(plan.settings, sort_keys=False))
         with open(plan.out / "command.txt", "a", encoding="utf-8") as fh:
             fh.write(plan.command + "\n")
+        # The study's own sampler only replays the enqueued samples (_draw draws them).
         study = optuna.create_study(study_name=STUDY_NAME, storage=plan.storage, direction="maximize",
-                                    pruner=_pruner(args.reports), load_if_exists=True)
+                                    sampler=optuna.samplers.RandomSampler(seed=0), pruner=_pruner(args.reports),
+                                    load_if_exists=True)
         # Trials left running by a kill (the lock says no other process runs this search): rerun with their sample.
-        todo = [(t.number, t._trial_id, _sample_of(plan, t))
+        todo = [(t.number, t._trial_id, _sample_of(plan, study, t))
                 for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))]
         total = int(args.trials)
 
