@@ -254,6 +254,12 @@ def load_space(path: str | Path, env_id: str) -> tuple[Param, ...]:
     entry = {**(data.get("default") or {}), **(data.get(env_id) or {})}
     if not entry:
         raise ValueError(f"{where} has no parameters for {env_id} (neither a default: entry nor an entry of the id)")
+    names = list(entry)
+    for name in names:
+        inner = [other for other in names if str(other).startswith(f"{name}.")]
+        if inner:
+            raise ValueError(f"{where}: parameter {name!r} and {inner[0]!r} overlap (one is a dict holding the "
+                             "other); search the inner one only")
     return tuple(_param(name, spec, where) for name, spec in entry.items())
 
 

@@ -95,6 +95,8 @@ def _closed_port() -> int:
     ({}, {"default": {"policy_kwargs.activation_fn": {"type": "categorical", "choices": ["tanh", "swish"]}}},
      "activation_fn must be one of"),
     ({}, {"vsenvs/PointDepth-v0": {}}, "has no parameters"),
+    ({}, {"default": {"policy_kwargs": {"type": "categorical", "choices": {"a": {"net_arch": [16]}}},
+                      "policy_kwargs.net_arch": {"type": "categorical", "choices": {"b": [8]}}}}, "overlap"),
     ({}, ["learning_rate"], "must map 'default'"),
     ({"space": "/nonexistent/space.yml"}, None, "does not exist"),
 ])
