@@ -533,6 +533,11 @@ def _tell(plan: TunePlan, study: Any, number: int, trial_id: int, result: Mappin
     return "COMPLETE"
 
 
+def _started(study: Any) -> int:
+    """The trials asked so far (a trial enqueued by a run killed before it asked it is still to run)."""
+    return sum(t.state.name != "WAITING" for t in study.get_trials(deepcopy=False))
+
+
 def _draw(plan: TunePlan, study: Any, number: int) -> dict[str, Any]:
     """The sample of trial ``number`` (Optuna's values: a categorical by its name), drawn by a TPE sampler seeded with
     ``seed + number`` in an in-memory copy of the study's trials, so that nothing is written while it is drawn."""
@@ -603,7 +608,7 @@ def run_tune(args: TuneArgs, command: str | None = None) -> Any:
         if args.workers == 1 and not plan.address:
             while True:
                 if not todo:
-                    if len(study.get_trials(deepcopy=False)) >= total:
+                    if _started(study) >= total:
                         break
                     todo.append(_ask(plan, study))
                 number, trial_id, sample = todo.pop(0)
@@ -627,7 +632,7 @@ def _run_on_ray(plan: TunePlan, study: Any, todo: list[tuple[int, int, dict[str,
         remote = ray.remote(num_cpus=1, max_retries=0)(_run_one)
         in_flight: dict[Any, tuple[int, int]] = {}
         while True:
-            while len(in_flight) < limit and (todo or len(study.get_trials(deepcopy=False)) < total):
+            while len(in_flight) < limit and (todo or _started(study) < total):
                 number, trial_id, sample = todo.pop(0) if todo else _ask(plan, study)
                 ref = remote.remote(plan.task(number, sample), plan.storage, trial_id, int(plan.args.reports))
                 in_flight[ref] = (number, trial_id)

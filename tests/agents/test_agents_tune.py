@@ -204,10 +204,10 @@ def test_killed_after_its_first_trial_and_resumed_equals_an_uninterrupted_search
     assert (out / "best.yml").read_text() == (serial_two / "best.yml").read_text()
 
 
-@pytest.mark.parametrize("suggested", [False, True])
-def test_a_trial_asked_but_not_run_is_rerun_with_its_sample(tmp_path, serial_two, suggested):
-    """The states a kill during the second trial's start leaves in the storage (trial 1 enqueued and asked, before
-    or after its parameters were set, nothing trained): --resume runs it with its sample, the serial table."""
+@pytest.mark.parametrize("stage", ["enqueued", "asked", "suggested"])
+def test_a_trial_asked_but_not_run_is_rerun_with_its_sample(tmp_path, serial_two, stage):
+    """The states a kill during the second trial's start leaves in the storage (trial 1 enqueued; or asked, before
+    or after its parameters were set; nothing trained): --resume runs it with its sample, the serial table."""
     import optuna
 
     from agents.tune import STUDY_NAME, _draw
@@ -218,11 +218,13 @@ def test_a_trial_asked_but_not_run_is_rerun_with_its_sample(tmp_path, serial_two
     plan = plan_tune(_args(out, space, resume=True))
     study = optuna.load_study(study_name=STUDY_NAME, storage=plan.storage)
     study.enqueue_trial(_draw(plan, study, 1))
-    trial = study.ask()
-    if suggested:
-        for p in plan.space:
-            p.suggest(trial)
-    assert trial.number == 1 and _table(out)[1:] == _table(serial_two)[1:2]
+    if stage != "enqueued":
+        trial = study.ask()
+        assert trial.number == 1
+        if stage == "suggested":
+            for p in plan.space:
+                p.suggest(trial)
+    assert _table(out)[1:] == _table(serial_two)[1:2]
     run_tune(_args(out, space, resume=True), command="test")
     assert _table(out) == _table(serial_two)
 
