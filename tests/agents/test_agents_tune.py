@@ -259,7 +259,8 @@ def test_two_workers_on_a_local_ray_killed_and_resumed_equal_the_serial_search(t
         _kill_after_first_trial(["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {cmd}"], killed, env=env)
     finally:
         shutil.rmtree(ray_tmp, ignore_errors=True)
-    assert [r[1] for r in _table(killed)[1:]].count("COMPLETE") == 1
+    # killed at the first finished trial (the other worker's trial may have finished within the same poll interval)
+    assert 1 <= [r[1] for r in _table(killed)[1:]].count("COMPLETE") < 3
     done = run_isolated(["python", "-m", "agents.cli", *_cli_args(killed, space, trials=2), "--workers", "2",
                          "--resume"], home=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
