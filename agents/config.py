@@ -29,6 +29,7 @@ __all__ = [
     "parse_key_values",
     "add_dataclass_arguments",
     "dataclass_from_namespace",
+    "run_command",
     "load_hyperparams",
     "merge_dicts",
     "HYPERPARAMS_DIR",
@@ -150,6 +151,36 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
                 raise argparse.ArgumentTypeError(f"{name} must be {scalar.__name__}, got {text!r}") from exc
 
         parser.add_argument(_option(f.name), type=convert, metavar=scalar.__name__.upper(), **kwargs)
+
+
+def run_command(cls: type, parser: argparse.ArgumentParser, run: Any, prog: str,
+                argv: Sequence[str] | None) -> tuple[Any, Any, float] | None:
+    """The shared body of the resumable commands' ``main`` (benchmark, tune, fit-estimator): parse ``argv`` (None:
+    ``sys.argv[1:]``) into an instance of ``cls``, call ``run(args, command=<the command line>)``.
+
+    Returns:
+        ``(args, result, started)`` (``started``: ``time.time()`` after parsing), or None after a KeyboardInterrupt
+        (a message saying how to continue is printed; the caller returns 130).
+
+    Raises:
+        SystemExit: status 2 with the message of a ValueError (bad arguments, refused before anything runs).
+    """
+    import shlex
+    import sys
+    import time
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ns = parser.parse_args(argv)
+    started = time.time()
+    try:
+        args = dataclass_from_namespace(cls, ns)
+        result = run(args, command=shlex.join([*prog.split(), *argv]))
+    except ValueError as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    except KeyboardInterrupt:
+        print("\ninterrupted; continue with --resume (and the same --out)", file=sys.stderr)
+        return None
+    return args, result, started
 
 
 def dataclass_from_namespace(cls: type, namespace: argparse.Namespace) -> Any:

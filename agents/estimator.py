@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.config import add_dataclass_arguments, dataclass_from_namespace
+from agents.config import add_dataclass_arguments, run_command
 from agents.envs import check_env_kwargs, env_slug, make_env
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
 from vsenvs._checks import check_int, check_nonnegative, check_positive
@@ -618,18 +618,10 @@ def build_parser(prog: str = "vsenvs fit-estimator") -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None, prog: str = "vsenvs fit-estimator") -> int:
     """Entry point of ``vsenvs fit-estimator``; invalid arguments exit with status 2 and a message."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(prog)
-    ns = parser.parse_args(argv)
-    started = time.time()
-    try:
-        args = dataclass_from_namespace(FitArgs, ns)
-        result = fit_estimator(args, command=shlex.join([*prog.split(), *argv]))
-    except ValueError as exc:
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
-    except KeyboardInterrupt:
-        print("\ninterrupted; continue with --resume (and the same --out)", file=sys.stderr)
+    done = run_command(FitArgs, build_parser(prog), fit_estimator, prog, argv)
+    if done is None:
         return 130
+    _, result, started = done
     last = result.curve[-1] if result.curve else {}
     print(f"run folder: {result.run_dir}")
     print(f"model: {result.model_path} ({len(result.curve)} epochs; last train loss {last.get('train_loss', 'n/a')}, "

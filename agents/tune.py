@@ -69,7 +69,7 @@ from typing import Any
 
 import yaml
 
-from agents.config import HYPERPARAMS_DIR, add_dataclass_arguments, dataclass_from_namespace, merge_dicts
+from agents.config import HYPERPARAMS_DIR, add_dataclass_arguments, merge_dicts, run_command
 from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
 from vsenvs._checks import check_int
 
@@ -658,18 +658,10 @@ def build_parser(prog: str = "vsenvs tune") -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None, prog: str = "vsenvs tune") -> int:
     """Entry point of ``vsenvs tune``: invalid arguments exit with status 2 before anything is written."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(prog)
-    ns = parser.parse_args(argv)
-    started = time.time()
-    try:
-        args = dataclass_from_namespace(TuneArgs, ns)
-        run_tune(args, command=shlex.join([*prog.split(), *argv]))
-    except ValueError as exc:
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
-    except KeyboardInterrupt:
-        print("\ninterrupted; continue with --resume (and the same --out)", file=sys.stderr)
+    done = run_command(TuneArgs, build_parser(prog), run_tune, prog, argv)
+    if done is None:
         return 130
+    args, _, started = done
     out = Path(args.out).resolve()
     print((out / "trials.md").read_text(encoding="utf-8"))
     print(f"trial table: {out / 'trials.csv'}, {out / 'trials.md'}; best hyperparameters: {out / 'best.yml'}")

@@ -3,8 +3,6 @@ report, the folder locked) and :func:`main`, the entry point of ``vsenvs benchma
 
 from __future__ import annotations
 
-import shlex
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -14,7 +12,7 @@ from agents.benchmark.execute import run_tasks
 from agents.benchmark.plan import BenchmarkArgs, build_parser, plan_benchmark
 from agents.benchmark.report import _suite_table, write_benchmark_report
 from agents.benchmark.statistics import aggregate
-from agents.config import dataclass_from_namespace
+from agents.config import run_command
 from agents.runlock import folder_lock
 
 __all__ = ["run_benchmark", "main"]
@@ -41,18 +39,10 @@ def _summary(results: Mapping[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None, prog: str = "vsenvs benchmark") -> int:
     """Entry point of ``vsenvs benchmark``: invalid arguments exit with status 2 before anything runs."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(prog)
-    ns = parser.parse_args(argv)
-    started = time.time()
-    try:
-        args = dataclass_from_namespace(BenchmarkArgs, ns)
-        results = run_benchmark(args, command=shlex.join([*prog.split(), *argv]))
-    except ValueError as exc:
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
-    except KeyboardInterrupt:
-        print("\ninterrupted; continue with --resume (and the same --out)", file=sys.stderr)
+    done = run_command(BenchmarkArgs, build_parser(prog), run_benchmark, prog, argv)
+    if done is None:
         return 130
+    _, results, started = done
     print(_summary(results))
     out = Path(results["metadata"]["out"])
     print(f"report: {out / 'report.md'}, {out / 'report.html'}, {out / 'results.json'}")
