@@ -11,10 +11,11 @@ from __future__ import annotations
 import contextlib
 import os
 import socket
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["LOCK_FILE", "FolderInUseError", "lock_holder", "check_unlocked", "folder_lock"]
+__all__ = ["LOCK_FILE", "FolderInUseError", "lock_holder", "check_unlocked", "folder_lock", "atomic_text"]
 
 #: Name of the lock file inside a locked folder.
 LOCK_FILE = ".lock"
@@ -89,3 +90,19 @@ def folder_lock(folder: str | Path) -> Iterator[Path]:
         yield folder
     finally:
         os.close(fd)
+
+
+def atomic_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a synced temporary file in its folder and ``os.replace``: a reader sees the
+    old file or the whole new one, never a part (the temporary file is removed on failure)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise

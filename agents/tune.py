@@ -50,16 +50,13 @@ budget ``n_timesteps``), ``DIR/tune.yml`` (the settings; ``--resume`` refuses ot
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import dataclasses
 import io
 import json
 import math
-import os
 import shlex
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -70,7 +67,7 @@ from typing import Any
 import yaml
 
 from agents.config import HYPERPARAMS_DIR, add_dataclass_arguments, merge_dicts, run_command
-from agents.runlock import LOCK_FILE, check_unlocked, folder_lock
+from agents.runlock import LOCK_FILE, atomic_text, check_unlocked, folder_lock
 from vsenvs._checks import check_int
 
 __all__ = [
@@ -460,20 +457,6 @@ def _run_one(task: Mapping[str, Any], storage: str, trial_id: int, reports: int)
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def trial_table(study: Any, space: Sequence[Param]) -> tuple[list[str], list[list[Any]]]:
     """The trial table: header ``number, state, value, <parameters>`` and one row per trial, in trial order (a
     categorical by its drawn name; ``value``: the objective, empty while running or failed)."""
@@ -493,7 +476,7 @@ def _write_outputs(plan: TunePlan, study: Any) -> None:
     header, rows = trial_table(study, plan.space)
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows([header, *rows])
-    _atomic_text(plan.out / "trials.csv", buf.getvalue())
+    atomic_text(plan.out / "trials.csv", buf.getvalue())
     done = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED))
             if t.value is not None]
     md = [f"# vsenvs tune: {plan.env_id} x {plan.algo}", "",
@@ -510,8 +493,8 @@ def _write_outputs(plan: TunePlan, study: Any) -> None:
                 f"mean evaluation return {float(best.value):.4f} over {plan.args.episodes} episodes, seeds "
                 f"{plan.args.eval_seed}+i; training seed {plan.args.seed}):\n# an entry of "
                 f"agents/hyperparams/{plan.algo}.yml.\n")
-        _atomic_text(plan.out / "best.yml", head + yaml.safe_dump({plan.env_id: entry}, sort_keys=False))
-    _atomic_text(plan.out / "trials.md", "\n".join(md))
+        atomic_text(plan.out / "best.yml", head + yaml.safe_dump({plan.env_id: entry}, sort_keys=False))
+    atomic_text(plan.out / "trials.md", "\n".join(md))
 
 
 def _tell(plan: TunePlan, study: Any, number: int, trial_id: int, result: Mapping[str, Any]) -> str:
@@ -586,7 +569,7 @@ def run_tune(args: TuneArgs, command: str | None = None) -> Any:
     plan.out.mkdir(parents=True, exist_ok=True)
     with folder_lock(plan.out):
         if not (plan.out / "tune.yml").is_file():
-            _atomic_text(plan.out / "tune.yml", yaml.safe_dump(plan.settings, sort_keys=False))
+            atomic_text(plan.out / "tune.yml", yaml.safe_dump(plan.settings, sort_keys=False))
         with open(plan.out / "command.txt", "a", encoding="utf-8") as fh:
             fh.write(plan.command + "\n")
         # The study's own sampler only replays the enqueued samples (_draw draws them).

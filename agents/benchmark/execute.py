@@ -47,7 +47,6 @@ import os
 import shutil
 import socket
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -64,6 +63,7 @@ from agents.benchmark.plan import (
     BenchmarkPlan,
     row_slug,
 )
+from agents.runlock import atomic_text
 from agents.train import EPISODE_LOG, TrainArgs, list_checkpoints
 
 __all__ = ["curve_checkpoints", "run_trial", "run_baselines", "run_tasks", "ray_session"]
@@ -72,17 +72,7 @@ __all__ = ["curve_checkpoints", "run_trial", "run_baselines", "run_tasks", "ray_
 def _atomic_json(path: Path, data: Any) -> None:
     from agents.report import dump_results
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(dump_results(data) if isinstance(data, dict) else json.dumps(data))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    atomic_text(path, dump_results(data) if isinstance(data, dict) else json.dumps(data))
 
 
 def _read_marker(path: Path) -> dict[str, Any] | None:
