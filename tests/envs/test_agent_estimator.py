@@ -24,13 +24,7 @@ from vsenvs.wrappers import FlatPrediction, flat_if_agent
 
 #: the v0 ids with an estimated quantity the agent can predict
 AGENT_IDS = tuple(s.id for s in ENVS if s.version == 0 and s.predicts)
-#: the reward terms that score the estimate, by environment class (the others do not depend on it)
-_ESTIMATION_TERMS = {"VisualInertialCalibEnv": ("rotation", "gyro_bias", "accel_bias")}
 STEPS = 30
-
-
-def _estimation_terms(env: gym.Env) -> tuple[str, ...]:
-    return _ESTIMATION_TERMS.get(type(env.unwrapped).__name__, ("estimation",))
 
 
 def _observer_episode(env_id: str, seed: int) -> tuple[list, list, list, list]:
@@ -64,7 +58,7 @@ def test_agent_predicting_the_observer_earns_the_observer_terms(env_id: str) -> 
     np.testing.assert_array_equal(obs[:obs.shape[0] - extra], ref_obs[0][keep])
     assert np.isnan(info["estimation_error"]) and np.all(np.isnan(info["estimate"]))
     np.testing.assert_array_equal(info["prediction"]["target"], np.float32(ref[0]["true_value"]))
-    names = _estimation_terms(env)
+    names = env.unwrapped.estimation_term_names  # the terms that score the estimate; the others do not depend on it
     exact = type(env.unwrapped).__name__ != "VisualInertialCalibEnv"  # VI: the theta-u round trip of the rotation
     dense = type(env.unwrapped).__name__ == "DenseDepthEnv"
     for k, a in enumerate(actions, start=1):

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -123,6 +123,9 @@ class AgentEstimation:
     """
 
     estimator: str = "observer"
+    #: the reward terms that score the estimate (their negated sum is the step's loss; the others make the base
+    #: reward): a class whose estimation cost has other terms names them.
+    estimation_term_names: ClassVar[tuple[str, ...]] = ("estimation",)
     version: int
     obs_mode: str
     reward_weights: dict[str, float]
@@ -245,7 +248,8 @@ class AgentEstimation:
         if terms is None:
             out["prediction"] = prediction_info(target, None, None)
             return out
-        cost = self._estimation_cost(self._scored_prediction, target)
+        # the step's estimation terms are its estimation cost (:meth:`_estimation_cost`) of the scored prediction
+        cost = -sum(terms[name] for name in self.estimation_term_names)
         out["prediction"] = prediction_info(target, cost, error)
         out["base_reward"] = float(sum(terms.values())) + cost
         return out

@@ -289,6 +289,8 @@ class VisualInertialCalibEnv(VisualServoEnv):
         """``max(e_R, e_g, e_a)`` of the class docstring."""
         return max(self._packed_errors(estimate, truth))
 
+    estimation_term_names: ClassVar[tuple[str, ...]] = ("rotation", "gyro_bias", "accel_bias")
+
     def _estimation_cost(self, estimate: np.ndarray, truth: np.ndarray) -> float:
         """The negated rotation, gyro-bias and accelerometer-bias terms, ``sum_i w_i min(e_i, 2)``."""
         w = self.reward_weights
