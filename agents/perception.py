@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.envs import env_slug
+
 __all__ = ["TIMES", "SUMMARY_SCHEMA", "collect", "perception_table", "episode_rows"]
 
 #: the times (s) at which the table states the estimation error
@@ -105,6 +107,7 @@ def collect(benchmark: str | Path, extra: Sequence[tuple[str, str, str, str]] = 
     Raises:
         ValueError: a folder that is not such a run, or an extra row's policy missing from its results.
     """
+    from agents.benchmark.plan import row_slug
     from vsenvs.registry import env_spec
 
     root = Path(benchmark)
@@ -116,7 +119,7 @@ def collect(benchmark: str | Path, extra: Sequence[tuple[str, str, str, str]] = 
         if row in tracks:
             continue
         env_id = row
-        base = _load(root / "baselines" / env_id.split("/")[-1] / "report" / "results.json")
+        base = _load(root / "baselines" / row_slug(row) / "report" / "results.json")  # the benchmark's folder
         tolerance = float(base["metadata"]["estimation_tolerance"])
         law = env_spec(env_id).baselines[0]
         rows = [_row(f"observer + {law}", "baselines", episode_rows(base, law, agent=False), tolerance)]
@@ -159,7 +162,7 @@ def perception_table(summary: Mapping[str, Any]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for env_id, entry in summary["envs"].items():
         for r in entry["rows"]:
-            cells = [f"`{env_id.split('/')[-1]}`", r["label"], str(r["episodes"]),
+            cells = [f"`{env_slug(env_id)}`", r["label"], str(r["episodes"]),
                      *[_cell(r["error_at"][f"{t:g}"]) for t in times],
                      _cell(r["time_to_tolerance"], 2, never=True), f"{100 * r['success_rate']:.0f} %"]
             lines.append("| " + " | ".join(cells) + " |")
